@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# Copyright 2026 The transelevator_ros authors
+# Licensed under the Apache License, Version 2.0 (see package.xml).
+#
+# One-command setup on a fresh machine with Python 3.11 and pip (no ROS install):
+#   bash scripts/quickstart.sh sim [ROS args...]   venv + ROS 2 Jazzy wheels, run sim_node
+#   bash scripts/quickstart.sh test [pytest args]  venv + test tools, run the whole suite
+#   bash scripts/quickstart.sh setup               only create/refresh the venv
+# The venv lives in .venv (override with VENV=path). Re-runs skip pip when nothing changed.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$here"
+venv="${VENV:-$here/.venv}"
+python="${PYTHON:-python3.11}"
+command -v "$python" >/dev/null 2>&1 || python=python3
+
+setup() {
+  if [ ! -x "$venv/bin/python" ]; then
+    echo "quickstart: creating venv $venv" >&2
+    "$python" -m venv "$venv"
+  fi
+  local stamp="$venv/.transelevator_ros.stamp"
+  local want
+  want="$(cat requirements/*.txt setup.py setup.cfg package.xml | sha256sum | cut -c1-16)"
+  if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+    echo "quickstart: installing requirements into $venv" >&2
+    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --upgrade pip
+    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check \
+      -r requirements/ros-pypi.txt -r requirements/runtime.txt -r requirements/test.txt
+    echo "$want" > "$stamp"
+  fi
+  # the package itself, every time (cheap): console scripts simulate, sim_node, ...
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps \
+    --force-reinstall --no-build-isolation "$here"
+}
+
+mode="${1:-}"
+[ $# -gt 0 ] && shift
+case "$mode" in
+  setup) setup ;;
+  sim)
+    setup
+    exec "$venv/bin/sim_node" "$@" ;;
+  test)
+    setup
+    export PATH="$venv/bin:$PATH"
+    exec "$venv/bin/python" -m pytest "$@" ;;
+  *)
+    echo "usage: bash scripts/quickstart.sh {sim|test|setup} [args...]" >&2
+    exit 2 ;;
+esac

@@ -1,0 +1,52 @@
+# Copyright 2026 The transelevator_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""ament_python package setup of transelevator_ros (also installable with pip)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'transelevator_ros'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'bench']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/data', glob('data/*')),
+    ],
+    # ROS packages (rclpy, message packages) come from the ROS install or, on the pip-only
+    # path, from requirements/ros-pypi.txt: never from here, so that a colcon build on a
+    # full Jazzy install does not pull PyPI ROS wheels over the system ROS.
+    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML'],
+    zip_safe=True,
+    maintainer='transelevator_ros developers',
+    maintainer_email='dev@transelevator.local',
+    description='Transelevator emulator and validator after Rubio et al. (2014).',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [
+            'simulate = transelevator_ros.simulate:main',
+            'sim_node = transelevator_ros.sim_node:main',
+            'validator_node = transelevator_ros.validator_node:main',
+            'analyze = transelevator_ros.analyze:main',
+        ],
+    },
+)

@@ -1,0 +1,227 @@
+# Copyright 2026 The transelevator_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Offline simulator: the model core without a ROS graph, writing a CSV trajectory.
+
+Usage: ``simulate --voltages 14 10 4 --duration 5 --output run.csv`` (the paper's
+experiment is the default input), or ``--inputs FILE.csv`` with columns ``t,U1,U2,U3`` whose
+rows hold until the next row's time.  Malformed input exits with status 2 and one line.
+"""
+
+import argparse
+import csv
+import io
+import math
+import os
+from pathlib import Path
+import sys
+import tempfile
+from typing import List, NamedTuple, Optional, Sequence, TextIO
+
+import numpy as np
+
+from .config import ConfigError, load_params_file
+from .model import DiscreteModel, ModelError, TranselevatorModel
+from .params import PAPER_INPUT_VOLTAGES
+
+OUTPUT_COLUMNS = ('t', 'U1', 'U2', 'U3', 'X1', 'X2', 'X3', 'X4', 'X5', 'X6', 'X7', 'X8', 'X9',
+                  'Y1', 'Y2', 'Y3')
+INPUT_COLUMNS = ('t', 'U1', 'U2', 'U3')
+TIME_TOLERANCE = 1e-9
+"""Fraction of a step by which a schedule time may miss a step time and still count on it."""
+
+
+class InputError(ValueError):
+    """A malformed command line or input file (one line: what and where)."""
+
+
+class InputSchedule(NamedTuple):
+    """Piecewise-constant voltages: ``voltages[j]`` holds from ``times[j]`` on."""
+
+    times: np.ndarray
+    voltages: np.ndarray
+
+    def per_step(self, steps: int, dt: float) -> np.ndarray:
+        """Voltages applied from each step time k*dt, k = 0..steps-1: array (steps, 3)."""
+        step_times = np.arange(steps) * dt + TIME_TOLERANCE * dt
+        rows = np.searchsorted(self.times, step_times, side='right') - 1
+        return self.voltages[np.maximum(rows, 0)]
+
+
+def constant_schedule(voltages: Sequence[float]) -> InputSchedule:
+    """Schedule holding ``voltages`` for all time."""
+    values = np.asarray(voltages, dtype=float).reshape(1, 3)
+    if not np.all(np.isfinite(values)):
+        raise InputError(f'--voltages must be finite, got {values[0].tolist()}')
+    return InputSchedule(np.array([0.0]), values)
+
+
+def read_input_schedule(path: str) -> InputSchedule:
+    """
+    Read a ``t,U1,U2,U3`` CSV (header required, extra columns ignored).
+
+    :raises InputError: unreadable file, missing column, non-numeric or non-finite cell,
+        times not strictly increasing, first time after 0, no rows
+    """
+    try:
+        with open(path, newline='', encoding='utf-8') as stream:
+            reader = csv.reader(stream)
+            header = next(reader, None)
+            if header is None:
+                raise InputError(f'{path}: empty file, expected header {",".join(INPUT_COLUMNS)}')
+            header = [name.strip() for name in header]
+            missing = [name for name in INPUT_COLUMNS if name not in header]
+            if missing:
+                raise InputError(f'{path}: missing column(s) {",".join(missing)} in header')
+            index = [header.index(name) for name in INPUT_COLUMNS]
+            rows: List[List[float]] = []
+            for line_number, row in enumerate(reader, start=2):
+                if not row or all(not cell.strip() for cell in row):
+                    continue
+                values = []
+                for name, column in zip(INPUT_COLUMNS, index):
+                    cell = row[column].strip() if column < len(row) else ''
+                    try:
+                        value = float(cell)
+                    except ValueError:
+                        raise InputError(f'{path} line {line_number}, column {name}: '
+                                         f'{cell!r} is not a number') from None
+                    if not math.isfinite(value):
+                        raise InputError(f'{path} line {line_number}, column {name}: '
+                                         f'{cell!r} is not finite')
+                    values.append(value)
+                if rows and values[0] <= rows[-1][0]:
+                    raise InputError(f'{path} line {line_number}: time {values[0]!r} does not '
+                                     f'increase (previous {rows[-1][0]!r})')
+                rows.append(values)
+    except OSError as exc:
+        raise InputError(f'{path}: cannot read ({exc.strerror})') from None
+    except UnicodeDecodeError:
+        raise InputError(f'{path}: not a UTF-8 text file') from None
+    if not rows:
+        raise InputError(f'{path}: no data rows')
+    table = np.array(rows)
+    if table[0, 0] > 0.0:
+        raise InputError(f'{path} line 2: the first time must be <= 0 (voltages from t = 0 '
+                         f'on), got {table[0, 0]!r}')
+    return InputSchedule(table[:, 0], table[:, 1:])
+
+
+class Run(NamedTuple):
+    """Result of an offline run: times, per-step inputs, states and outputs."""
+
+    times: np.ndarray
+    inputs: np.ndarray
+    states: np.ndarray
+    outputs: np.ndarray
+
+
+def step_count(duration: float, dt: float) -> int:
+    """Number of steps of ``dt`` in ``duration``; raise if it is not a whole number."""
+    if not math.isfinite(duration) or duration < 0.0:
+        raise InputError(f'--duration must be a finite number >= 0, got {duration!r}')
+    if not math.isfinite(dt) or dt <= 0.0 or dt > 1.0:
+        raise InputError(f'--dt must be in (0, 1] s, got {dt!r}')
+    steps = round(duration / dt)
+    if abs(steps * dt - duration) > TIME_TOLERANCE * max(dt, 1.0):
+        raise InputError(f'--duration {duration!r} is not a whole number of steps of {dt!r}')
+    return int(steps)
+
+
+def run(model: TranselevatorModel, schedule: InputSchedule, duration: float, dt: float,
+        initial_position=(0.0, 0.0, 0.0)) -> Run:
+    """Simulate ``schedule`` for ``duration`` s from rest at ``initial_position``."""
+    steps = step_count(duration, dt)
+    try:
+        x0 = model.initial_state(initial_position)
+    except ModelError as exc:
+        raise InputError(f'--initial-position: {exc}') from None
+    discrete = DiscreteModel(model, dt)
+    inputs = schedule.per_step(steps + 1, dt)
+    states = discrete.simulate(x0, inputs[:-1])
+    times = np.arange(steps + 1) * dt
+    return Run(times, inputs, states, model.output(states))
+
+
+def write_csv(result: Run, stream: TextIO) -> None:
+    """Write ``result`` as CSV with :data:`OUTPUT_COLUMNS`, floats to round-trip (%.17g)."""
+    table = np.column_stack((result.times, result.inputs, result.states, result.outputs))
+    stream.write(','.join(OUTPUT_COLUMNS) + '\n')
+    block = 4096
+    for start in range(0, table.shape[0], block):
+        buffer = io.StringIO()
+        np.savetxt(buffer, table[start:start + block], fmt='%.17g', delimiter=',')
+        stream.write(buffer.getvalue())
+
+
+def write_csv_atomically(result: Run, path: str) -> None:
+    """Write the CSV to ``path`` through a temporary file: complete or not at all."""
+    target = Path(path)
+    directory = target.parent if str(target.parent) else Path('.')
+    handle, temporary = tempfile.mkstemp(prefix=f'.{target.name}.', dir=directory)
+    try:
+        with os.fdopen(handle, 'w', newline='', encoding='utf-8') as stream:
+            write_csv(result, stream)
+        os.replace(temporary, target)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Command-line parser of ``simulate``."""
+    parser = argparse.ArgumentParser(
+        prog='simulate', description='Offline transelevator simulator (Rubio et al. 2014): '
+        'writes t,U1..U3,X1..X9,Y1..Y3 as CSV, one row per step.')
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument('--voltages', nargs=3, type=float, metavar=('U1', 'U2', 'U3'),
+                        help='constant voltages, V (default: the paper\'s 14 10 4)')
+    source.add_argument('--inputs', metavar='FILE.csv',
+                        help='CSV t,U1,U2,U3; each row holds until the next row\'s time')
+    parser.add_argument('--duration', type=float, default=10.0, help='s (default 10)')
+    parser.add_argument('--dt', type=float, default=0.001, help='step, s (default 0.001)')
+    parser.add_argument('--initial-position', nargs=3, type=float, default=(0.0, 0.0, 0.0),
+                        metavar=('X', 'Z', 'Y'), help='m, at rest (default 0 0 0)')
+    parser.add_argument('--params', metavar='FILE.yaml',
+                        help='sim_node parameter file (default: config/transelevator.yaml)')
+    parser.add_argument('--output', metavar='FILE.csv', help='output CSV (default stdout)')
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run the offline simulator; return 0, or 2 on malformed input (one line on stderr)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        params, output_map, _ = load_params_file(args.params)
+        model = TranselevatorModel(params, output_map)
+        if args.inputs is not None:
+            schedule = read_input_schedule(args.inputs)
+        else:
+            schedule = constant_schedule(args.voltages or PAPER_INPUT_VOLTAGES)
+        result = run(model, schedule, args.duration, args.dt, args.initial_position)
+        if args.output:
+            write_csv_atomically(result, args.output)
+        else:
+            write_csv(result, sys.stdout)
+    except (InputError, ConfigError, ModelError) as exc:
+        parser.exit(2, f'simulate: error: {exc}\n')
+    except BrokenPipeError:
+        sys.stderr.close()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
