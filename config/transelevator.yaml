@@ -53,4 +53,3 @@ transelevator_sim:
     - z_lift
     - y_fork
     diagnostics_rate: 1.0
-

@@ -25,7 +25,9 @@ import os
 from pathlib import Path
 import tempfile
 
-import pytest
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')  # before numpy: see the package __init__
+
+import pytest  # noqa: E402
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_STATIC_PEERS', None)

@@ -295,7 +295,7 @@ class DiscreteModel:
         return self._axis_step_maps[key]
 
     def _power_stack(self, modes: Tuple[int, int, int]) -> np.ndarray:
-        """Phi_modes^j for j = 1..chunk, as a (chunk*13, 13) array (cached per modes)."""
+        """State rows of Phi_modes^j, j = 1..chunk, as a (chunk*9, 13) array (cached per modes)."""
         if modes not in self._powers:
             size = N_STATES + N_INPUTS + 1
             phi = np.zeros((size, size))
@@ -310,7 +310,9 @@ class DiscreteModel:
                 count = min(filled, self.chunk - filled)
                 stack[filled:filled + count] = stack[:count] @ stack[filled - 1]
                 filled += count
-            self._powers[modes] = stack.reshape(self.chunk * size, size)
+            # only the state rows: the input and constant rows of every power are identity
+            self._powers[modes] = np.ascontiguousarray(
+                stack[:, :N_STATES, :]).reshape(self.chunk * N_STATES, size)
         return self._powers[modes]
 
     # --- modes -----------------------------------------------------------------------------
@@ -387,11 +389,14 @@ class DiscreteModel:
             if free_matrix is None:
                 free_matrix = model.augmented_axis_matrix(axis, FREE)
 
-            def gap(tau, z0=z0, bound=bound):
-                return (expm(free_matrix * tau) @ z0)[0] - bound
+            evaluated = {}
+
+            def gap(tau, z0=z0, bound=bound, evaluated=evaluated):
+                evaluated[tau] = expm(free_matrix * tau) @ z0
+                return evaluated[tau][0] - bound
 
             tau = brentq(gap, 0.0, remaining, xtol=1e-15, rtol=4 * np.finfo(float).eps)
-            z_hit = expm(free_matrix * tau) @ z0
+            z_hit = evaluated[tau] if tau in evaluated else expm(free_matrix * tau) @ z0
             q, v, i = bound, 0.0, z_hit[2]  # inelastic stop: velocity lost at the bound
             remaining -= tau
         if remaining > 0.0:  # event budget spent: stay on the stop for the rest of the step
@@ -420,10 +425,12 @@ class DiscreteModel:
             modes.append(mode)
         return x, tuple(modes)
 
-    def _first_event(self, states: np.ndarray, modes: Tuple[int, int, int]) -> int:
-        """Index of the first sample of ``states`` (n, 9) where an axis changes mode."""
+    def _first_event(self, states: np.ndarray, modes: Tuple[int, int, int]
+                     ) -> Tuple[int, Tuple[int, ...]]:
+        """First sample of ``states`` (n, 9) where an axis changes mode, and those axes."""
         n = states.shape[0]
         first = n
+        axes: Tuple[int, ...] = ()
         for k, mode in enumerate(modes):
             if mode == FREE:
                 q = states[:, 3 * k]
@@ -433,14 +440,17 @@ class DiscreteModel:
             else:
                 bad = states[:, 3 * k + 2] < self._balance[k]
             if bad.any():
-                first = min(first, int(bad.argmax()))
-        return first
+                index = int(bad.argmax())
+                if index < first:
+                    first, axes = index, (k,)
+                elif index == first:
+                    axes += (k,)
+        return first, axes
 
     def _advance_constant(self, x: np.ndarray, u: np.ndarray, n: int,
                           out: np.ndarray) -> np.ndarray:
         """Write ``n`` steps under constant ``u`` from ``x`` into ``out`` (n, 9); return last."""
-        size = N_STATES + N_INPUTS + 1
-        z = np.empty(size)
+        z = np.empty(N_STATES + N_INPUTS + 1)
         z[N_STATES:N_STATES + N_INPUTS] = u
         z[-1] = 1.0
         done = 0
@@ -448,16 +458,21 @@ class DiscreteModel:
             x, modes = self._normalise(x)
             count = min(self.chunk, n - done)
             z[:N_STATES] = x
-            states = (self._power_stack(modes)[:count * size] @ z).reshape(count, size)
-            states = states[:, :N_STATES]
-            first = self._first_event(states, modes)
+            states = (self._power_stack(modes)[:count * N_STATES] @ z).reshape(
+                count, N_STATES)
+            first, axes = self._first_event(states, modes)
             out[done:done + first] = states[:first]
             if first == count:
                 x = states[-1]
                 done += count
                 continue
+            # redo the step of the event, for the axes that meet one, from the sample before
             before = states[first - 1] if first > 0 else x
-            x = self.event_step(before, u)
+            x = states[first].copy()
+            for k in axes:
+                x[3 * k:3 * k + 3] = self._axis_event_step(
+                    k, float(before[3 * k]), float(before[3 * k + 1]),
+                    float(before[3 * k + 2]), float(u[k]), self.dt)
             out[done + first] = x
             done += first + 1
         return x
