@@ -50,14 +50,14 @@ def best_rate(function, steps, repeats):
 
 
 def paper_like_inputs(steps):
-    """The paper's 14 10 4 V, reversed every 2 s so the axes hit and leave their stops."""
+    """Return the paper's 14 10 4 V, reversed every 2 s so the axes hit and leave stops."""
     inputs = np.tile([14.0, 10.0, 4.0], (steps, 1))
     sign = np.where((np.arange(steps) // 2000) % 2 == 0, 1.0, -1.0)
     return inputs * sign[:, None]
 
 
 def count_event_steps(model, x0, inputs):
-    """Number of (axis, step) pairs that went through the event solver in a run."""
+    """Count the (axis, step) pairs that went through the event solver in a run."""
     discrete = DiscreteModel(model, DT)
     calls = []
     solver = discrete._axis_event_step
@@ -108,9 +108,8 @@ def main():
 
     csv_steps = min(args.steps, 200_000)
     states = discrete.simulate(x0, inputs[:csv_steps])
-    result = Run(np.arange(csv_steps + 1) * DT, np.vstack((inputs[:csv_steps],
-                                                             inputs[csv_steps - 1])),
-                 states, model.output(states))
+    applied = np.vstack((inputs[:csv_steps], inputs[csv_steps - 1]))
+    result = Run(np.arange(csv_steps + 1) * DT, applied, states, model.output(states))
     csv_rate = best_rate(lambda: write_csv(result, io.StringIO()), csv_steps + 1, 1)
 
     print(f'3-axis runs, dt = {DT} s, {args.steps} steps, best of {args.repeats}')
@@ -129,6 +128,7 @@ def main():
     print(f'targets: >= 1e6 steps/s -> {"met" if worst >= 1e6 else "MISSED"}; '
           f'>= 10x numpy loop -> {"met" if worst >= 10 * loop else "MISSED"} '
           f'(worst case {worst / loop:.1f}x)')
+
 
 if __name__ == '__main__':
     main()

@@ -13,8 +13,10 @@
 # limitations under the License.
 
 """
-The two installed layouts are real: a colcon workspace (what ``ros2 run`` relies on) and a
-pip install into a plain venv; in both the installed code finds its installed data.
+The two installed layouts are real: a colcon workspace and a pip install into a venv.
+
+The colcon layout is what ``ros2 run`` relies on; in both, the installed code finds its
+installed data.
 """
 
 import os

@@ -83,7 +83,8 @@ def reference_axis(constants, gravity, q0, schedule, t_end, dt=DT):
             released = False
             inside = grid[(grid >= t) & (grid < t1 - 1e-12)]
             t_eval = np.append(inside, t1)   # always end exactly at t1
-            opts = dict(method='Radau', rtol=1e-10, atol=1e-13, t_eval=t_eval, args=(u,))
+            opts = {'method': 'Radau', 'rtol': 1e-10, 'atol': 1e-13, 't_eval': t_eval,
+                    'args': (u,)}
             if at_lower or at_upper:
                 def release(t, s, u, lower=at_lower):
                     return s[0] - balance
@@ -246,8 +247,8 @@ def test_terminal_velocity_is_u_qmax_over_kb_thmax(axis, voltage):
     assert x[3 * axis + 2] == pytest.approx(0.0, abs=1e-9)
 
 
-@pytest.mark.parametrize('axis, voltage, bound', [(0, 14.0, 'upper'), (0, -14.0, 'lower'),
-                                                   (2, 4.0, 'upper'), (2, -4.0, 'lower')])
+@pytest.mark.parametrize('axis, voltage, bound', [
+    (0, 14.0, 'upper'), (0, -14.0, 'lower'), (2, 4.0, 'upper'), (2, -4.0, 'lower')])
 def test_a_held_axis_draws_u_over_r(axis, voltage, bound):
     model = TranselevatorModel()
     discrete = DiscreteModel(model, DT)

@@ -15,8 +15,8 @@
 """The offline simulator's command-line contract, and the parameter file it shares."""
 
 import csv
-import re
 from pathlib import Path
+import re
 import subprocess
 import sys
 
@@ -143,7 +143,7 @@ def test_a_bad_argument_exits_2_with_one_line(tmp_path, args, message):
     ('transelevator_sim:\n  ros__parameters:\n    z:\n      inductance: -1.0\n',
      r'z\.inductance = -1\.0 H is outside'),
     ('transelevator_sim:\n  ros__parameters: [1, 2\n', 'not valid YAML'),
-    ('other_node:\n  ros__parameters:\n    gravity: 9.8\n', "no section for node"),
+    ('other_node:\n  ros__parameters:\n    gravity: 9.8\n', 'no section for node'),
 ], ids=['unknown name', 'impossible value', 'bad yaml', 'no section'])
 def test_a_bad_params_file_exits_2_naming_the_problem(tmp_path, text, message):
     params = tmp_path / 'p.yaml'

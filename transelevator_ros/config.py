@@ -80,7 +80,7 @@ RCL_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
 
 def source_root() -> Optional[Path]:
-    """The source tree this module is imported from, if it is one (package.xml beside it)."""
+    """Return the source tree this module runs from, if it is one (package.xml beside it)."""
     root = Path(__file__).resolve().parent.parent
     return root if (root / 'package.xml').is_file() else None
 
@@ -112,7 +112,7 @@ def share_directory() -> Path:
 
 
 def share_file(relative: str) -> Path:
-    """Path of an installed data file, e.g. ``share_file('config/transelevator.yaml')``."""
+    """Return the path of an installed data file such as ``config/transelevator.yaml``."""
     path = share_directory() / relative
     if not path.is_file():
         raise ConfigError(f'installed data file {relative} not found under {path.parent}')
@@ -207,7 +207,7 @@ def load_params_file(path=None) -> Tuple[TranselevatorParams, str, Dict[str, Any
 
 
 def default_params_yaml() -> str:
-    """The text of ``config/transelevator.yaml``: every sim_node parameter at its default."""
+    """Return the text of ``config/transelevator.yaml``: every sim_node default."""
     tree: Dict[str, Any] = {}
     for name, value in TranselevatorParams().to_flat().items():
         node = tree

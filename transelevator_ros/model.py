@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""
+r"""
 The motor-actuator-structure model of the transelevator (Rubio et al. 2014), pure numpy.
 
 This module never imports rclpy: the nodes translate messages to and from its arrays.
@@ -39,9 +39,9 @@ Per axis, with moved mass m, R = Rm + Rc and g_axis = g on z only (eqs. 40-48):
 
 .. math::
 
-    \\dot q = v, \\qquad
-    \\dot v = \\frac{k_m}{m} i - g_{axis}, \\qquad
-    \\dot i = -\\frac{k_b \\theta_{max}}{L q_{max}} v - \\frac{R}{L} i + \\frac{U}{L}
+    \dot q = v, \qquad
+    \dot v = \frac{k_m}{m} i - g_{axis}, \qquad
+    \dot i = -\frac{k_b \theta_{max}}{L q_{max}} v - \frac{R}{L} i + \frac{U}{L}
 
 Compact form (eq. 53): ``X' = A X + B U + F``.  Outputs, by default the sensor's physics of
 eqs. 24-26 and 30: ``Y = Vomax * q / qmax``; the C printed in eqs. 49-51/54,
@@ -73,6 +73,9 @@ FREE, HELD_LOWER, HELD_UPPER = 0, -1, 1
 
 POSITION_TOLERANCE = 1e-12
 """m: an end of step this close outside a bound is clamped to it rather than event-located."""
+
+MAX_INPUT_VOLTAGE = 1e4
+"""V: the model refuses inputs beyond this (no actuator circuit of this kind sees 10 kV)."""
 
 MAX_EVENTS_PER_STEP = 16
 """Bound on stop/release events handled inside one step of one axis (guards zero-time loops)."""
@@ -116,7 +119,7 @@ class TranselevatorModel:
 
     # --- matrices (eq. 53, 54) -------------------------------------------------------------
     def axis_block(self, axis: int) -> np.ndarray:
-        """The 3x3 block of A for axis ``axis`` (0 = x, 1 = z, 2 = y), eqs. 40-48."""
+        """Return the 3x3 block of A for axis ``axis`` (0 = x, 1 = z, 2 = y), eqs. 40-48."""
         ax = self.params.axes[axis]
         return np.array([
             [0.0, 1.0, 0.0],
@@ -165,7 +168,7 @@ class TranselevatorModel:
         return self.A @ np.asarray(x, dtype=float) + self.B @ np.asarray(u, dtype=float) + self.F
 
     def output(self, x) -> np.ndarray:
-        """Outputs Y = C X (V); ``x`` may be one state (9,) or a trajectory (n, 9)."""
+        """Return the outputs Y = C X (V) of a state (9,) or a trajectory (n, 9)."""
         return np.asarray(x, dtype=float) @ self.C.T
 
     def motor_force(self, x) -> np.ndarray:
@@ -382,7 +385,11 @@ class DiscreteModel:
                     free_matrix = model.augmented_axis_matrix(axis, FREE)
                 z1 = expm(free_matrix * remaining) @ z0
             if lower - POSITION_TOLERANCE <= z1[0] <= upper + POSITION_TOLERANCE:
-                q, v, i = min(max(z1[0], lower), upper), z1[1], z1[2]
+                q, v, i = z1[0], z1[1], z1[2]
+                if q < lower:    # within tolerance past a stop: on it, outward speed lost
+                    q, v = lower, max(v, 0.0)
+                elif q > upper:
+                    q, v = upper, min(v, 0.0)
                 remaining = 0.0
                 break
             bound = lower if z1[0] < lower else upper
@@ -484,6 +491,9 @@ class DiscreteModel:
             raise ModelError(f'input must have 3 voltages (U1 U2 U3), got shape {u.shape}')
         if not np.all(np.isfinite(u)):
             raise ModelError(f'input voltages must be finite, got {u.tolist()}')
+        if np.any(np.abs(u) > MAX_INPUT_VOLTAGE):
+            raise ModelError(f'input voltages must be within +-{MAX_INPUT_VOLTAGE:g} V, '
+                             f'got {u.tolist()}')
         return u
 
     def check_state(self, x) -> np.ndarray:
@@ -530,10 +540,11 @@ class DiscreteModel:
         inputs = np.asarray(inputs, dtype=float)
         if inputs.ndim != 2 or inputs.shape[1] != N_INPUTS:
             raise ModelError(f'inputs must have shape (N, 3), got {inputs.shape}')
-        if not np.all(np.isfinite(inputs)):
-            row = int(np.flatnonzero(~np.all(np.isfinite(inputs), axis=1))[0])
-            raise ModelError(f'input voltages must be finite; row {row} is '
-                             f'{inputs[row].tolist()}')
+        bad = ~np.all(np.isfinite(inputs) & (np.abs(inputs) <= MAX_INPUT_VOLTAGE), axis=1)
+        if bad.any():
+            row = int(np.flatnonzero(bad)[0])
+            raise ModelError(f'input voltages must be finite and within '
+                             f'+-{MAX_INPUT_VOLTAGE:g} V; row {row} is {inputs[row].tolist()}')
         steps = inputs.shape[0]
         out = np.empty((steps + 1, N_STATES))
         out[0] = x

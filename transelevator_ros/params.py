@@ -49,29 +49,35 @@ class FieldSpec(NamedTuple):
 
 AXIS_FIELDS: Dict[str, FieldSpec] = {
     'motor_resistance': FieldSpec(
-        'Rm', 'ohm', 'motor armature resistance Rm (eq. 16, Table 1)', 0.0, False, 1e6),
+        'Rm', 'ohm', 'motor armature resistance Rm (eq. 16, Table 1)', 1e-3, True, 1e4),
     'circuit_resistance': FieldSpec(
-        'Rc', 'ohm', 'actuator circuit series resistance Rc (eq. 19, Table 1)', 0.0, True, 1e6),
+        'Rc', 'ohm', 'actuator circuit series resistance Rc (eq. 19, Table 1)', 0.0, True, 1e4),
     'inductance': FieldSpec(
-        'L', 'H', 'motor armature inductance L (eq. 16, Table 1)', 0.0, False, 1e3),
+        'L', 'H', 'motor armature inductance L (eq. 16, Table 1)', 1e-6, True, 10.0),
     'torque_constant': FieldSpec(
         'km', 'N/A', 'motor constant km, force on the link per ampere (eq. 23, Table 1)',
-        0.0, False, 1e6),
+        1e-6, True, 1e3),
     'back_emf_constant': FieldSpec(
-        'kb', 'V s/rad', 'back-emf constant kb (eq. 17, Table 1)', 0.0, False, 1e6),
+        'kb', 'V s/rad', 'back-emf constant kb (eq. 17, Table 1)', 1e-6, True, 1e3),
     'mass': FieldSpec(
-        'm', 'kg', 'moved mass (x: m13, z: m23, y: m3; eqs. 13-15, Table 1)', 0.0, False, 1e6),
+        'm', 'kg', 'moved mass (x: m13, z: m23, y: m3; eqs. 13-15, Table 1)', 1e-3, True, 1e4),
     'pot_max_angle': FieldSpec(
         'thmax', 'rad', 'potentiometer (motor) angle at full travel thmax (eq. 24, Table 1)',
-        0.0, False, 1e6),
+        1e-2, True, 1e3),
     'travel': FieldSpec(
         'qmax', 'm', 'travel of the link, 0 <= q <= qmax (xmax, zmax, ymax; Table 1)',
-        0.0, False, 1e3),
+        1e-3, True, 100.0),
     'pot_max_voltage': FieldSpec(
         'Vomax', 'V', 'potentiometer voltage at full travel Vomax (eq. 26, Table 1)',
-        0.0, False, 1e3),
+        1e-3, True, 1e3),
 }
-"""Per-axis fields: symbol, unit, description and the physical range (lower, upper)."""
+"""
+Per-axis fields: symbol, unit, description and the accepted range (lower, upper).
+
+The ranges are wide (Table 1 sits well inside each) but finite and away from zero, so that
+every parameter set inside them gives a model whose stepping stays finite (property-tested in
+``test/test_model_properties.py``).
+"""
 
 GRAVITY_SPEC = FieldSpec(
     'g', 'm/s^2', 'gravitational acceleration, acting on the lift z only (eq. 44)',
@@ -179,7 +185,7 @@ class TranselevatorParams:
 
     @property
     def axes(self) -> Tuple[AxisParams, AxisParams, AxisParams]:
-        """The three axes in state order (x, z, y)."""
+        """Return the three axes in state order (x, z, y)."""
         return (self.x, self.z, self.y)
 
     def axis_gravity(self, index: int) -> float:

@@ -33,21 +33,21 @@ RECORD_DEPTH = 1000
 
 
 def output_qos() -> QoSProfile:
-    """QoS offered by the simulator on its output topics."""
+    """Return the QoS offered by the simulator on its output topics."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=OUTPUT_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 
 
 def command_qos() -> QoSProfile:
-    """QoS of the command topics (simulator's subscriptions and any command publisher)."""
+    """Return the QoS of the command topics (simulator subscriptions, command publishers)."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=COMMAND_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 
 
 def record_qos() -> QoSProfile:
-    """QoS of the validator's recording subscriptions: reliable, deep history."""
+    """Return the QoS of the validator's recording subscriptions: reliable, deep history."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)

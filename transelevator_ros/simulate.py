@@ -129,7 +129,7 @@ class Run(NamedTuple):
 
 
 def step_count(duration: float, dt: float) -> int:
-    """Number of steps of ``dt`` in ``duration``; raise if it is not a whole number."""
+    """Return the number of steps of ``dt`` in ``duration``; raise if not a whole number."""
     if not math.isfinite(duration) or duration < 0.0:
         raise InputError(f'--duration must be a finite number >= 0, got {duration!r}')
     if not math.isfinite(dt) or dt <= 0.0 or dt > 1.0:
@@ -187,9 +187,9 @@ def build_parser() -> argparse.ArgumentParser:
         'writes t,U1..U3,X1..X9,Y1..Y3 as CSV, one row per step.')
     source = parser.add_mutually_exclusive_group()
     source.add_argument('--voltages', nargs=3, type=float, metavar=('U1', 'U2', 'U3'),
-                        help='constant voltages, V (default: the paper\'s 14 10 4)')
+                        help="constant voltages, V (default: the paper's 14 10 4)")
     source.add_argument('--inputs', metavar='FILE.csv',
-                        help='CSV t,U1,U2,U3; each row holds until the next row\'s time')
+                        help="CSV t,U1,U2,U3; each row holds until the next row's time")
     parser.add_argument('--duration', type=float, default=10.0, help='s (default 10)')
     parser.add_argument('--dt', type=float, default=0.001, help='step, s (default 0.001)')
     parser.add_argument('--initial-position', nargs=3, type=float, default=(0.0, 0.0, 0.0),
