@@ -1,0 +1,122 @@
+# Copyright 2026 The transelevator_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The validator when its peers or its own process fail (issue 6, validator side).
+
+- The simulator restarts (a new process whose simulated time starts again at 0) while the
+  validator records: the validator notices, says so in the report, exits 2, and the bag
+  keeps everything received until then.
+- The validator is killed with SIGKILL mid-recording.  What rosbags guarantees then, tested
+  here: nothing on close (there is no close), so the bag directory has no metadata.yaml and
+  the MCAP file no summary/footer, and rosbags refuses to open either.  The validator ends
+  the MCAP chunk every second, so the chunks on disk hold everything up to at most ~1 s
+  before the kill, and ``recover_bag`` rebuilds a readable bag from them.
+"""
+
+import signal
+import time
+
+import pytest
+from ros_helpers import node_process, stop_process
+from rosbags.rosbag2 import Reader
+from rosbags.rosbag2.errors import ReaderError
+from test_validator_node import Output, read_bag, read_report, start_sim
+
+from transelevator_ros.reference import load_reference, ReferenceDataError
+from transelevator_ros.validator_node import recover_bag
+
+CLOCKED_SIM = ('-p', 'publish_clock:=true', '-p', 'real_time_factor:=1.0',
+               '-p', 'publish_rate:=100.0')
+
+
+def test_a_restarted_simulator_whose_time_starts_again_is_reported(tmp_path):
+    out = tmp_path / 'restart'
+    first = start_sim(*CLOCKED_SIM)
+    validator = node_process('validator_node', '-p', f'output_dir:={out}', '-p',
+                             'duration:=300.0', '-p', 'startup_timeout:=60.0', '-p',
+                             'use_sim_time:=true', '-p', 'write_figure:=false')
+    output = Output(validator)
+    second = None
+    try:
+        output.wait_for('first message received')
+        time.sleep(3.0)  # simulated time well past what the second simulator starts with
+        assert stop_process(first)[0] == 0
+        second = start_sim(*CLOCKED_SIM)
+        output.wait_for('simulator restart detected')
+        code = output.wait(timeout=60)
+    finally:
+        for process in (first, second):
+            if process is not None:
+                stop_process(process)
+        if validator.poll() is None:
+            validator.kill()
+    assert code == 2, output.text()
+    report = read_report(out)
+    assert report['status'] == 'incomplete'
+    reasons = ' '.join(r['reason'] for r in report['restarts'])
+    assert 'stamp went back' in reasons or 'sequence number fell' in reasons or \
+        'new DDS GID' in reasons
+    # everything received is in the (closed, readable) bag
+    _, counts = read_bag(out / 'bag')
+    for topic, entry in report['messages'].items():
+        assert counts[topic] == entry['received']
+    assert counts['/joint_states'] >= 200
+    # what was recorded before the restart is scored
+    assert report['rmse_y'] is not None
+
+
+def test_after_sigkill_rosbags_refuses_the_bag_and_recover_bag_rebuilds_it(tmp_path):
+    sim = start_sim('-p', 'publish_rate:=100.0')
+    out = tmp_path / 'killed'
+    validator = node_process('validator_node', '-p', f'output_dir:={out}', '-p',
+                             'duration:=300.0', '-p', 'startup_timeout:=60.0')
+    output = Output(validator)
+    try:
+        output.wait_for('first message received')
+        recording_started = time.monotonic()
+        time.sleep(4.0)
+        validator.send_signal(signal.SIGKILL)
+        killed_after = time.monotonic() - recording_started
+        assert output.stop(timeout=30) == -signal.SIGKILL
+    finally:
+        stop_process(sim)
+    bag = out / 'bag'
+    assert not (bag / 'metadata.yaml').exists()
+    assert not (out / 'report.json').exists()
+    with pytest.raises(FileNotFoundError):
+        Reader(bag).open()
+    with pytest.raises(ReaderError, match='magic is invalid'):
+        Reader(bag / 'bag.mcap').open()
+    with pytest.raises(ReferenceDataError):
+        load_reference(str(bag))
+    counts = recover_bag(bag, tmp_path / 'recovered')
+    _, reread = read_bag(tmp_path / 'recovered')
+    assert reread == counts
+    # at 100 Hz, everything but the last second (at most one chunk) before the kill
+    assert counts['/joint_states'] >= 100 * (killed_after - 1.5)
+    for topic in ('/x/pot_voltage', '/z/pot_voltage', '/y/pot_voltage'):
+        assert abs(counts[topic] - counts['/joint_states']) <= 2
+
+
+def test_recover_bag_refuses_what_is_not_an_mcap_recording(tmp_path):
+    (tmp_path / 'empty').mkdir()
+    with pytest.raises(ValueError, match='no .mcap file to recover'):
+        recover_bag(tmp_path / 'empty', tmp_path / 'out1')
+    (tmp_path / 'text.mcap').write_text('hello')
+    with pytest.raises(ValueError, match='not an MCAP file'):
+        recover_bag(tmp_path / 'text.mcap', tmp_path / 'out2')
+    (tmp_path / 'head.mcap').write_bytes(b'\x89MCAP0\r\n\x01' + bytes(8))
+    with pytest.raises(ValueError, match='no complete chunk'):
+        recover_bag(tmp_path / 'head.mcap', tmp_path / 'out3')
