@@ -53,3 +53,4 @@ transelevator_sim:
     - z_lift
     - y_fork
     diagnostics_rate: 1.0
+    max_lag: 1.0

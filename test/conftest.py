@@ -34,7 +34,7 @@ os.environ.pop('ROS_STATIC_PEERS', None)
 os.environ.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '1')
 
 _LOCK_DIR = Path(tempfile.gettempdir()) / 'transelevator_ros_domains'
-_held = []
+_held = {}
 
 
 def allocate_domain_id() -> int:
@@ -49,9 +49,17 @@ def allocate_domain_id() -> int:
         except OSError:
             handle.close()
             continue
-        _held.append(handle)
+        _held[domain] = handle
         return domain
     raise RuntimeError('no free ROS domain ID in 1..101 on this machine')
+
+
+def release_domain_id(domain: int) -> None:
+    """Give back a domain ID taken with :func:`allocate_domain_id`."""
+    handle = _held.pop(domain, None)
+    if handle is not None:
+        fcntl.flock(handle, fcntl.LOCK_UN)
+        handle.close()
 
 
 @pytest.fixture(scope='module', autouse=True)
@@ -61,6 +69,4 @@ def isolated_dds():
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     yield domain
-    handle = _held.pop()
-    fcntl.flock(handle, fcntl.LOCK_UN)
-    handle.close()
+    release_domain_id(domain)

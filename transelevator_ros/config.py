@@ -72,6 +72,9 @@ SIM_SETTINGS: Dict[str, Setting] = {
     'publish_clock': Setting(False, '', 'publish rosgraph_msgs/Clock on /clock'),
     'joint_names': Setting(['x_travel', 'z_lift', 'y_fork'], '', 'JointState names x z y'),
     'diagnostics_rate': Setting(1.0, 'Hz', 'rate of /diagnostics (wall clock)', 0.01, 100.0),
+    'max_lag': Setting(1.0, 's', 'paced modes: longest backlog of simulated time that is caught '
+                       'up; beyond it the excess is dropped (a slip, counted in /diagnostics)',
+                       0.001, 3600.0),
 }
 """Non-physical parameters of sim_node, with Table-1-independent defaults."""
 
