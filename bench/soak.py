@@ -27,10 +27,11 @@ start and end.
 real time: drift of the simulated time (joint_states stamps are simulated time with /clock)
 against the wall clock, and missed publish periods (gaps between consecutive samples).
 
-Each run uses its own ROS_DOMAIN_ID (default 77) with localhost-only discovery.
+Each run takes its own ROS_DOMAIN_ID (flock, as the tests do) with localhost-only discovery.
 """
 
 import argparse
+import fcntl
 import json
 import math
 import os
@@ -41,7 +42,24 @@ import sys
 import tempfile
 import time
 
-os.environ.setdefault('ROS_DOMAIN_ID', '77')
+
+def _take_domain_id():
+    """Hold a free domain ID in 1..101 under the tests' flock scheme (test/conftest.py)."""
+    lock_dir = Path(tempfile.gettempdir()) / 'transelevator_ros_domains'
+    lock_dir.mkdir(exist_ok=True)
+    for domain in range(101, 0, -1):
+        handle = open(lock_dir / f'{domain}.lock', 'w')
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        globals()['_DOMAIN_LOCK'] = handle
+        return domain
+    raise RuntimeError('no free ROS domain ID')
+
+
+os.environ['ROS_DOMAIN_ID'] = str(_take_domain_id())
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 

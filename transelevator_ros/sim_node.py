@@ -69,9 +69,9 @@ EXECUTORS = ('events', 'single')
 
 DEFAULT_EXECUTOR = 'single'
 """
-Chosen on measurements (docs/sim_node.md): the EventsExecutor costs half the CPU, but its
-FIFO event queue falls seconds behind under a command flood; the SingleThreadedExecutor
-keeps the publish rate.
+Chosen on measurements (README.md, section sim_node): the EventsExecutor costs half the CPU,
+but its FIFO event queue falls seconds behind under a command flood; the
+SingleThreadedExecutor keeps the publish rate.
 """
 
 MAX_TIMER_RATE = 1000.0
@@ -311,7 +311,8 @@ class TranselevatorSimulator(Node):
     Subscribes ``{x,z,y}/voltage_cmd`` (std_msgs/Float64, V); publishes
     ``{x,z,y}/pot_voltage`` (std_msgs/Float64, V), ``joint_states`` (sensor_msgs/JointState),
     ``/diagnostics`` and, with ``publish_clock``, ``/clock``; serves ``reset``
-    (std_srvs/Trigger) and ``pause`` (std_srvs/SetBool).  docs/sim_node.md has the details.
+    (std_srvs/Trigger) and ``pause`` (std_srvs/SetBool).  README.md (section sim_node) has
+    the details.
 
     :raises StartupError: impossible parameters (the node is destroyed before raising)
     """

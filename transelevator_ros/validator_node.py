@@ -23,7 +23,7 @@ under ``output_dir/bag``.  In drive mode it first pauses and resets the simulato
 until the simulator's subscriptions match its command publishers, then publishes the
 reference's input profile for ``duration`` seconds; otherwise it records passively.  At the
 end, or on SIGINT/SIGTERM, it closes the bag and writes ``report.json``, ``report.png`` and a
-table in the log (see ``docs/validator_node.md``).
+table in the log (see README.md, section validator_node).
 
 Time base: the simulator's time.  ``joint_states`` carry the simulator's stamps; the
 potentiometer messages (std_msgs/Float64, no header) get the stamp of the ``joint_states``
@@ -38,6 +38,7 @@ Exit status: 0 scored (and within ``max_rmse_y`` if set), 1 ``rmse_y`` above a s
 reference, no simulator, no messages, a simulator restart); the report says why.
 """
 
+import array
 import datetime
 import json
 import math
@@ -110,20 +111,31 @@ PARAMETERS = {
 NUMERIC = ('duration', 'max_rmse_y', 'command_rate', 'startup_timeout')
 
 
+JOINT_VALUES = 9
+"""Floats kept per joint_states message: position, velocity, effort of x, z, y."""
+
+
 class SetupError(ValueError):
     """A parameter, reference or output directory that prevents the run (one line)."""
 
 
 class Stream:
-    """In-memory recording of one topic, in arrival order."""
+    """
+    In-memory recording of one topic, in arrival order, in compact typed arrays.
+
+    ``received``, ``sequence``, ``stamps``: int64 per message; ``values``: float64, one per
+    message for a Float64 topic, :data:`JOINT_VALUES` per message for joint_states (position,
+    velocity, effort of x z y; NaN where a message has fewer).  About 24 bytes per Float64
+    message and 96 per joint_states message (measured in bench/soak.py).
+    """
 
     def __init__(self, topic: str, label: str):
         self.topic = topic
         self.label = label
-        self.received: List[int] = []
-        self.sequence: List[int] = []
-        self.values: List = []
-        self.stamps: List[int] = []
+        self.received = array.array('q')
+        self.sequence = array.array('q')
+        self.values = array.array('d')
+        self.stamps = array.array('q')
         self.total = 0
         self.first_sequence = 0
         self.last_sequence = 0
@@ -140,10 +152,14 @@ class Stream:
 
     def clear(self):
         """Forget the samples (the total count stays)."""
-        self.received.clear()
-        self.sequence.clear()
-        self.values.clear()
-        self.stamps.clear()
+        for samples in (self.received, self.sequence, self.values, self.stamps):
+            del samples[:]
+
+    def joint_values(self, n: int) -> np.ndarray:
+        """Return the first ``n`` joint_states samples as an (n, 3, 3) array [field, axis]."""
+        # slice first: a copy, so the live array can still grow (no exported buffer)
+        return np.frombuffer(self.values[:n * JOINT_VALUES], dtype=np.float64).reshape(
+            n, 3, 3)
 
 
 def _float64_value(raw: bytes) -> float:
@@ -372,8 +388,9 @@ class ValidatorNode(Node):
             stream.received.append(now)
             stream.sequence.append(sequence)
             stream.stamps.append(stamp)
-            stream.values.append((tuple(message.position), tuple(message.velocity),
-                                  tuple(message.effort)))
+            for field in (message.position, message.velocity, message.effort):
+                row = list(field[:3])
+                stream.values.extend(row + [math.nan] * (3 - len(row)))
             self._first_message(now)
 
         if with_info:
@@ -743,7 +760,7 @@ class ValidatorNode(Node):
                 report['messages'][stream.topic]['stamped_by_tick'] = matched
             order = np.argsort(stamps, kind='stable')
             bucket.append(make_signal(stream.topic, stamps[order],
-                                      np.asarray(stream.values[:n])[order]))
+                                      np.frombuffer(stream.values[:n], np.float64)[order]))
         if joints_n:
             restarts = find_restarts(self.joints.topic, js_stamps, js_sequence)
             for found in restarts:
@@ -867,10 +884,10 @@ class ValidatorNode(Node):
             inside = (stamps >= window.start) & (stamps <= window.end)
             for row, (field, unit) in enumerate((('position', 'm'), ('velocity', 'm/s'),
                                                  ('effort', 'N')), start=3):
+                joint_values = self.joints.joint_values(n)
                 for k in range(3):
-                    values = [v[row - 3][k] if len(v[row - 3]) > k else math.nan
-                              for v in self.joints.values[:n]]
-                    axes[row][k].plot(seconds(stamps[inside]), np.asarray(values)[inside])
+                    axes[row][k].plot(seconds(stamps[inside]),
+                                      joint_values[:, row - 3, k][inside])
                     axes[row][k].set_ylabel(f'{field} ({unit})')
         for k in range(3):
             axes[5][k].set_xlabel('t since start of the drive/recording (s)')
