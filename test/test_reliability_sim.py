@@ -138,7 +138,10 @@ def test_a_10_khz_barrage_of_bad_commands_does_not_hurt_the_node(sim):
         span = arrivals[-1] - arrivals[0]
         rate = (len(arrivals) - 1) / span
         assert window > 1.0 and span > 0.8 * window, 'published all through the barrage'
-        assert gaps.max() < 0.2, f'no stall: longest gap {gaps.max():.3f} s'
+        # arrival gaps include this probe's own scheduling on a loaded 2-core machine (seen:
+        # 0.27 s once beside a soak); the failure this guards against is the EventsExecutor's
+        # multi-second stall under the same barrage (3.7 s measured)
+        assert gaps.max() < 1.0, f'no stall: longest gap {gaps.max():.3f} s'
         assert rate == pytest.approx(100.0, rel=0.05), f'publish rate {rate} Hz'
         in_range(probe, TranselevatorParams())
         spin_for(executor, 1.5)

@@ -207,7 +207,7 @@ def csv_reference(path, voltages, duration, every=0.01):
 
 def test_a_csv_reference_drives_its_profile_and_scores_near_zero(sim, tmp_path):
     voltages = (12.0, 10.0, 3.0)
-    csv_reference(tmp_path / 'rig.csv', voltages, 1.5)
+    result = csv_reference(tmp_path / 'rig.csv', voltages, 1.5)
     out = tmp_path / 'csv'
     code, log = run_validator(out, f'reference:={tmp_path / "rig.csv"}', 'drive:=true',
                               'duration:=1.5', 'use_sim_time:=true', 'write_figure:=false')
@@ -215,8 +215,11 @@ def test_a_csv_reference_drives_its_profile_and_scores_near_zero(sim, tmp_path):
     report = read_report(out)
     assert report['reference']['kind'] == 'csv'
     assert report['rmse_u'] == pytest.approx(0.0, abs=1e-12)
-    # the rig's outputs are the model's sampled on the same 10 ms grid: a tiny e_y
-    assert report['rmse_y'] < 0.01
+    # the rig's outputs are the model's, held over a 10 ms grid: e_y is bounded by what the
+    # fastest output moves in that hold plus one 10 ms sample of timing offset
+    slopes = np.abs(np.diff(result.outputs, axis=0)).max(axis=0) / 0.001
+    bound = float(np.sqrt(np.sum((slopes * 0.02) ** 2)))
+    assert 0.0 < report['rmse_y'] < bound < 0.05
     messages, _ = read_bag(out / 'bag')
     assert messages['/y/voltage_cmd'][0][1].data == 3.0
 
