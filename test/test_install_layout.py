@@ -98,9 +98,14 @@ def test_a_pip_install_into_a_plain_venv_finds_its_data_without_ament(tmp_path):
     subprocess.run([sys.executable, '-m', 'venv', str(venv)], check=True, timeout=120)
     python = venv / 'bin' / 'python'
     wheel = next((tmp_path / 'dist').glob('transelevator_ros-*.whl'))
+    # a plain venv: nothing of this environment on its path (under `colcon test`, PYTHONPATH
+    # holds the colcon install, and pip would call the package already satisfied)
+    env = dict(os.environ)
+    env.pop('AMENT_PREFIX_PATH', None)
+    env.pop('PYTHONPATH', None)
     result = subprocess.run([str(python), '-m', 'pip', 'install', '--quiet', '--no-deps',
                              '--no-index', str(wheel)], capture_output=True, text=True,
-                            timeout=300)
+                            timeout=300, env=env)
     assert result.returncode == 0, result.stderr
     for name in EXECUTABLES:
         assert (venv / 'bin' / name).is_file(), f'console script {name} not in the venv'
@@ -108,9 +113,6 @@ def test_a_pip_install_into_a_plain_venv_finds_its_data_without_ament(tmp_path):
     site = next(venv.glob('lib/python3*/site-packages'))
     outer = [p for p in sys.path if p.endswith('site-packages')]
     (site / 'outer_environment.pth').write_text('\n'.join(outer) + '\n')
-    env = dict(os.environ)
-    env.pop('AMENT_PREFIX_PATH', None)
-    env.pop('PYTHONPATH', None)
     result = subprocess.run([str(python), '-c', FIND_DATA], cwd=tmp_path, env=env,
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr
