@@ -41,7 +41,9 @@ from transelevator_ros.qos import record_qos
 from transelevator_ros.reference import load_reference
 from transelevator_ros.simulate import constant_schedule, run
 
-FAST_SIM = ('-p', 'publish_clock:=true', '-p', 'real_time_factor:=5.0',
+# 2x real time: fast enough for short tests, slow enough that a validator on a loaded 2-core
+# machine keeps its /clock current (at 5x under full load its clock lagged 0.64 s)
+FAST_SIM = ('-p', 'publish_clock:=true', '-p', 'real_time_factor:=2.0',
             '-p', 'publish_rate:=100.0')
 VALIDATOR_TIMEOUT = 120.0
 OUTPUT_TOPICS = ('/x/pot_voltage', '/z/pot_voltage', '/y/pot_voltage')

@@ -27,10 +27,7 @@ one line.  This module never imports rclpy.
 import argparse
 import json
 import math
-import os
-from pathlib import Path
 import sys
-import tempfile
 from typing import Any, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
@@ -38,6 +35,7 @@ from scipy.linalg import expm, matrix_balance
 from scipy.optimize import brentq
 
 from .config import ConfigError, load_params_file, SIM_SETTINGS
+from .files import atomic_write
 from .model import FREE, ModelError, N_INPUTS, N_STATES, TranselevatorModel
 from .params import (AXES, AxisParams, PAPER_INPUT_VOLTAGES, ParameterError,
                      TranselevatorParams)
@@ -977,16 +975,7 @@ def format_report(report: Dict[str, Any]) -> str:
 
 def write_json_atomically(text: str, path: str) -> None:
     """Write ``text`` to ``path`` through a temporary file: complete or not at all."""
-    target = Path(path)
-    directory = target.parent if str(target.parent) else Path('.')
-    handle, temporary = tempfile.mkstemp(prefix=f'.{target.name}.', dir=directory)
-    try:
-        with os.fdopen(handle, 'w', encoding='utf-8') as stream:
-            stream.write(text)
-        os.replace(temporary, target)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    atomic_write(path, lambda stream: stream.write(text))
 
 
 def build_parser() -> argparse.ArgumentParser:

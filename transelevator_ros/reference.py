@@ -31,7 +31,6 @@ Three sources, chosen by :func:`load_reference`'s ``source``:
 All stamps of a :class:`Reference` are integer nanoseconds from its origin (t = 0).
 """
 
-import csv
 import math
 from pathlib import Path
 from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
@@ -40,6 +39,7 @@ import numpy as np
 import yaml
 
 from .config import ConfigError, share_file
+from .files import read_time_table
 from .metrics import make_signal, NS_PER_S, Signal, ValidationError, value_at
 
 PAPER = 'paper'
@@ -158,45 +158,7 @@ def load_csv(path) -> Reference:
         cell, times not strictly increasing, no rows
     """
     path = Path(path)
-    rows: List[List[float]] = []
-    try:
-        with path.open(newline='', encoding='utf-8') as stream:
-            reader = csv.reader(stream)
-            header = next(reader, None)
-            if header is None:
-                raise _error(f'{path}: empty file, expected header {",".join(CSV_COLUMNS)}')
-            header = [cell.strip() for cell in header]
-            missing = [c for c in CSV_COLUMNS if c not in header]
-            if missing:
-                raise _error(f'{path}: missing column(s) {",".join(missing)} in header '
-                             f'(expected {",".join(CSV_COLUMNS)})')
-            index = [header.index(c) for c in CSV_COLUMNS]
-            for line, row in enumerate(reader, start=2):
-                if not row or all(not cell.strip() for cell in row):
-                    continue
-                values = []
-                for column, position in zip(CSV_COLUMNS, index):
-                    cell = row[position].strip() if position < len(row) else ''
-                    try:
-                        value = float(cell)
-                    except ValueError:
-                        raise _error(f'{path} line {line}, column {column}: {cell!r} is not a '
-                                     'number') from None
-                    if not math.isfinite(value):
-                        raise _error(f'{path} line {line}, column {column}: {cell!r} is not '
-                                     'finite')
-                    values.append(value)
-                if rows and values[0] <= rows[-1][0]:
-                    raise _error(f'{path} line {line}: time {values[0]!r} does not increase '
-                                 f'(previous {rows[-1][0]!r})')
-                rows.append(values)
-    except OSError as exc:
-        raise _error(f'{path}: cannot read ({exc.strerror})') from None
-    except UnicodeDecodeError:
-        raise _error(f'{path}: not a UTF-8 text file') from None
-    if not rows:
-        raise _error(f'{path}: no data rows')
-    table = np.array(rows)
+    table = read_time_table(path, CSV_COLUMNS, _error)
     times_ns = np.round(table[:, 0] * NS_PER_S).astype(np.int64)
     if np.any(np.diff(times_ns) <= 0):
         raise _error(f'{path}: two rows less than 1 ns apart')

@@ -21,18 +21,15 @@ rows hold until the next row's time.  Malformed input exits with status 2 and on
 """
 
 import argparse
-import csv
 import io
 import math
-import os
-from pathlib import Path
 import sys
-import tempfile
-from typing import List, NamedTuple, Optional, Sequence, TextIO
+from typing import NamedTuple, Optional, Sequence, TextIO
 
 import numpy as np
 
 from .config import ConfigError, load_params_file
+from .files import atomic_write, read_time_table
 from .model import DiscreteModel, ModelError, TranselevatorModel
 from .params import PAPER_INPUT_VOLTAGES
 
@@ -75,44 +72,7 @@ def read_input_schedule(path: str) -> InputSchedule:
     :raises InputError: unreadable file, missing column, non-numeric or non-finite cell,
         times not strictly increasing, first time after 0, no rows
     """
-    try:
-        with open(path, newline='', encoding='utf-8') as stream:
-            reader = csv.reader(stream)
-            header = next(reader, None)
-            if header is None:
-                raise InputError(f'{path}: empty file, expected header {",".join(INPUT_COLUMNS)}')
-            header = [name.strip() for name in header]
-            missing = [name for name in INPUT_COLUMNS if name not in header]
-            if missing:
-                raise InputError(f'{path}: missing column(s) {",".join(missing)} in header')
-            index = [header.index(name) for name in INPUT_COLUMNS]
-            rows: List[List[float]] = []
-            for line_number, row in enumerate(reader, start=2):
-                if not row or all(not cell.strip() for cell in row):
-                    continue
-                values = []
-                for name, column in zip(INPUT_COLUMNS, index):
-                    cell = row[column].strip() if column < len(row) else ''
-                    try:
-                        value = float(cell)
-                    except ValueError:
-                        raise InputError(f'{path} line {line_number}, column {name}: '
-                                         f'{cell!r} is not a number') from None
-                    if not math.isfinite(value):
-                        raise InputError(f'{path} line {line_number}, column {name}: '
-                                         f'{cell!r} is not finite')
-                    values.append(value)
-                if rows and values[0] <= rows[-1][0]:
-                    raise InputError(f'{path} line {line_number}: time {values[0]!r} does not '
-                                     f'increase (previous {rows[-1][0]!r})')
-                rows.append(values)
-    except OSError as exc:
-        raise InputError(f'{path}: cannot read ({exc.strerror})') from None
-    except UnicodeDecodeError:
-        raise InputError(f'{path}: not a UTF-8 text file') from None
-    if not rows:
-        raise InputError(f'{path}: no data rows')
-    table = np.array(rows)
+    table = read_time_table(path, INPUT_COLUMNS, InputError)
     if table[0, 0] > 0.0:
         raise InputError(f'{path} line 2: the first time must be <= 0 (voltages from t = 0 '
                          f'on), got {table[0, 0]!r}')
@@ -168,16 +128,7 @@ def write_csv(result: Run, stream: TextIO) -> None:
 
 def write_csv_atomically(result: Run, path: str) -> None:
     """Write the CSV to ``path`` through a temporary file: complete or not at all."""
-    target = Path(path)
-    directory = target.parent if str(target.parent) else Path('.')
-    handle, temporary = tempfile.mkstemp(prefix=f'.{target.name}.', dir=directory)
-    try:
-        with os.fdopen(handle, 'w', newline='', encoding='utf-8') as stream:
-            write_csv(result, stream)
-        os.replace(temporary, target)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    atomic_write(path, lambda stream: write_csv(result, stream))
 
 
 def build_parser() -> argparse.ArgumentParser:

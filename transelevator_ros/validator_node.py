@@ -48,7 +48,6 @@ import re
 import signal
 import struct
 import sys
-import tempfile
 import time
 from typing import Dict, List, Optional, Tuple
 
@@ -65,6 +64,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
 from .config import VALIDATOR_NODE_NAME
+from .files import atomic_write
 from .metrics import (
     count_gaps, find_restarts, make_signal, NS_PER_S, overlap_window, rmse, shifted,
     stamps_by_sequence, ValidationError, Window)
@@ -165,18 +165,6 @@ class Stream:
 def _float64_value(raw: bytes) -> float:
     # CDR: 4-byte encapsulation header (byte 1: 1 = little endian), then the float64
     return struct.unpack_from('<d' if raw[1] == 1 else '>d', raw, 4)[0]
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    handle, temporary = tempfile.mkstemp(prefix=f'.{path.name}.', dir=path.parent)
-    try:
-        os.fchmod(handle, 0o644)
-        with os.fdopen(handle, 'wb') as stream:
-            stream.write(data)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
 
 
 class ValidatorNode(Node):
@@ -825,7 +813,7 @@ class ValidatorNode(Node):
     def _write_json(self):
         data = json.dumps(self.report, indent=2, sort_keys=True, default=str) + '\n'
         try:
-            _atomic_write(self.output_dir / 'report.json', data.encode('utf-8'))
+            atomic_write(self.output_dir / 'report.json', lambda stream: stream.write(data))
         except OSError as exc:
             self.get_logger().error(f'cannot write {self.output_dir}/report.json: '
                                     f'{exc.strerror}')
