@@ -32,7 +32,8 @@ import pytest
 from ros_helpers import node_process, stop_process
 from rosbags.rosbag2 import Reader
 from rosbags.rosbag2.errors import ReaderError
-from test_validator_node import Output, read_bag, read_report, start_sim
+from test_validator_node import (Output, read_bag, read_report, record_through_a_restart,
+                                 start_sim)
 
 from transelevator_ros.reference import load_reference, ReferenceDataError
 from transelevator_ros.validator_node import recover_bag
@@ -43,26 +44,10 @@ CLOCKED_SIM = ('-p', 'publish_clock:=true', '-p', 'real_time_factor:=1.0',
 
 def test_a_restarted_simulator_whose_time_starts_again_is_reported(tmp_path):
     out = tmp_path / 'restart'
-    first = start_sim(*CLOCKED_SIM)
-    validator = node_process('validator_node', '-p', f'output_dir:={out}', '-p',
-                             'duration:=300.0', '-p', 'startup_timeout:=60.0', '-p',
-                             'use_sim_time:=true', '-p', 'write_figure:=false')
-    output = Output(validator)
-    second = None
-    try:
-        output.wait_for('first message received')
-        time.sleep(3.0)  # simulated time well past what the second simulator starts with
-        assert stop_process(first)[0] == 0
-        second = start_sim(*CLOCKED_SIM)
-        output.wait_for('simulator restart detected')
-        code = output.wait(timeout=60)
-    finally:
-        for process in (first, second):
-            if process is not None:
-                stop_process(process)
-        if validator.poll() is None:
-            validator.kill()
-    assert code == 2, output.text()
+    # 3 s: simulated time well past what the second simulator starts with
+    code, text = record_through_a_restart(out, CLOCKED_SIM, ('-p', 'use_sim_time:=true'),
+                                          before_restart=3.0)
+    assert code == 2, text
     report = read_report(out)
     assert report['status'] == 'incomplete'
     reasons = ' '.join(r['reason'] for r in report['restarts'])

@@ -448,19 +448,23 @@ def test_drive_mode_without_a_simulator_says_it_was_not_found(tmp_path):
     assert 'Traceback' not in log
 
 
-def test_a_simulator_restart_while_recording_is_detected_and_reported(tmp_path):
-    out = tmp_path / 'restart'
-    first = start_sim('-p', 'publish_rate:=100.0')
+def record_through_a_restart(out, sim_args, validator_args=(), before_restart=1.0):
+    """
+    Record passively, stop the simulator and start a new one; return (exit code, log text).
+
+    The validator must notice the restart and end by itself.
+    """
+    first = start_sim(*sim_args)
     validator = node_process('validator_node', '-p', f'output_dir:={out}', '-p',
                              'duration:=300.0', '-p', 'startup_timeout:=60.0',
-                             '-p', 'write_figure:=false')
+                             '-p', 'write_figure:=false', *validator_args)
     output = Output(validator)
     second = None
     try:
         output.wait_for('first message received')
-        time.sleep(1.0)
+        time.sleep(before_restart)
         assert stop_process(first)[0] == 0
-        second = start_sim('-p', 'publish_rate:=100.0')
+        second = start_sim(*sim_args)
         output.wait_for('simulator restart detected')
         code = output.wait(timeout=60)
     finally:
@@ -469,7 +473,13 @@ def test_a_simulator_restart_while_recording_is_detected_and_reported(tmp_path):
                 stop_process(process)
         if validator.poll() is None:
             validator.kill()
-    assert code == 2, output.text()
+    return code, output.text()
+
+
+def test_a_simulator_restart_while_recording_is_detected_and_reported(tmp_path):
+    out = tmp_path / 'restart'
+    code, text = record_through_a_restart(out, ('-p', 'publish_rate:=100.0'))
+    assert code == 2, text
     report = read_report(out)
     assert report['restarts'], report
     assert report['status'] == 'incomplete'

@@ -331,12 +331,17 @@ class ValidatorNode(Node):
             self.get_logger().error(self.bag_error)
             self._close_bag()
 
+    def _receive(self, stream: Stream, raw: bytes, info) -> Tuple[int, int]:
+        """Count a message and write it to the bag; return (receive time ns, sequence)."""
+        now = self.get_clock().now().nanoseconds
+        self.last_message_wall = time.monotonic()
+        sequence = stream.count(info)
+        self._write_bag(stream.topic, now, raw)
+        return now, sequence
+
     def _float_callback(self, stream: Stream, with_info: bool):
         def record(raw, info):
-            now = self.get_clock().now().nanoseconds
-            self.last_message_wall = time.monotonic()
-            sequence = stream.count(info)
-            self._write_bag(stream.topic, now, raw)
+            now, sequence = self._receive(stream, raw, info)
             if not self.recording:
                 return
             if stream in self.outputs and sequence and stream.sequence and \
@@ -357,10 +362,7 @@ class ValidatorNode(Node):
         stream = self.joints
 
         def record(raw, info):
-            now = self.get_clock().now().nanoseconds
-            self.last_message_wall = time.monotonic()
-            sequence = stream.count(info)
-            self._write_bag(stream.topic, now, raw)
+            now, sequence = self._receive(stream, raw, info)
             if not self.recording:
                 return
             message = deserialize_message(raw, JointState)
