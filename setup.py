@@ -28,7 +28,6 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
-        ('share/' + package_name + '/data', glob('data/*')),
     ],
     # ROS packages (rclpy, message packages) come from the ROS install or, on the pip-only
     # path, from requirements/ros-pypi.txt: never from here, so that a colcon build on a
@@ -43,10 +42,10 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'simulate = transelevator_ros.simulate:main',
-            'sim_node = transelevator_ros.sim_node:main',
-            'validator_node = transelevator_ros.validator_node:main',
-            'analyze = transelevator_ros.analyze:main',
+            'simulate = transelevator_ros.tools.simulate:main',
+            'sim_node = transelevator_ros.nodes.sim_node:main',
+            'validator_node = transelevator_ros.nodes.validator_node:main',
+            'analyze = transelevator_ros.tools.analyze:main',
         ],
     },
 )

@@ -33,8 +33,9 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')  # as the package does, befor
 import numpy as np  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
-from transelevator_ros.model import DiscreteModel, TranselevatorModel  # noqa: E402
-from transelevator_ros.simulate import Run, write_csv  # noqa: E402
+from transelevator_ros.core.discrete import DiscreteModel  # noqa: E402
+from transelevator_ros.core.model import TranselevatorModel  # noqa: E402
+from transelevator_ros.tools.simulate import Run, write_csv  # noqa: E402
 
 DT = 1e-3
 

@@ -64,7 +64,7 @@ def baseline_child(executor_kind: str) -> int:
     from std_msgs.msg import Float64
 
     sys.path.insert(0, str(ROOT))
-    from transelevator_ros.qos import command_qos, output_qos
+    from transelevator_ros.nodes.qos import command_qos, output_qos
 
     rclpy.init()
     node = Node('bench_baseline')
@@ -121,7 +121,7 @@ def barrage_child(duration: float, rate: float) -> int:
     from std_msgs.msg import Float64
 
     sys.path.insert(0, str(ROOT))
-    from transelevator_ros.qos import command_qos
+    from transelevator_ros.nodes.qos import command_qos
 
     values = (float('nan'), float('inf'), -float('inf'), 1e308, -1e308, 5e-324, -5e-324, 3.0)
     rclpy.init()
@@ -158,7 +158,7 @@ class Receiver:
         from std_msgs.msg import Float64
         from std_srvs.srv import Trigger
 
-        from transelevator_ros.qos import command_qos
+        from transelevator_ros.nodes.qos import command_qos
 
         rclpy.init()
         self.node = Node('bench_receiver')
@@ -247,7 +247,8 @@ def start_process(kind, executor, *ros_args):
         command = [sys.executable, str(Path(__file__).resolve()), '--baseline-child',
                    '--executor', executor]
     else:
-        command = [sys.executable, '-m', 'transelevator_ros.sim_node', '--executor', executor,
+        command = [sys.executable, '-m', 'transelevator_ros.nodes.sim_node',
+                   '--executor', executor,
                    '--ros-args', *ros_args]
     return subprocess.Popen(command, env=env, cwd=str(ROOT), stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)

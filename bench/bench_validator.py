@@ -50,7 +50,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def start(module, *params):
-    command = [sys.executable, '-m', f'transelevator_ros.{module}', '--ros-args']
+    command = [sys.executable, '-m', f'transelevator_ros.nodes.{module}', '--ros-args']
     for param in params:
         command += ['-p', param]
     env = dict(os.environ, PYTHONUNBUFFERED='1')

@@ -72,14 +72,14 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
-from transelevator_ros.qos import command_qos  # noqa: E402
+from transelevator_ros.nodes.qos import command_qos  # noqa: E402
 
 TRAVEL = (0.45, 0.29, 0.23)
 
 
 def start(module, *ros_args):
-    """Start ``python -m transelevator_ros.<module> --ros-args ...``."""
-    return subprocess.Popen([sys.executable, '-m', f'transelevator_ros.{module}',
+    """Start ``python -m transelevator_ros.nodes.<module> --ros-args ...``."""
+    return subprocess.Popen([sys.executable, '-m', f'transelevator_ros.nodes.{module}',
                              '--ros-args', *ros_args],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 

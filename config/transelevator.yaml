@@ -1,4 +1,4 @@
-transelevator_sim:
+/**:
   ros__parameters:
     x:
       motor_resistance: 22.8
@@ -14,7 +14,7 @@ transelevator_sim:
       motor_resistance: 125.5
       circuit_resistance: 1.0
       inductance: 0.0961
-      torque_constant: 0.001
+      torque_constant: 1000.0
       back_emf_constant: 0.014
       mass: 0.548
       pot_max_angle: 42.4115
@@ -31,6 +31,7 @@ transelevator_sim:
       travel: 0.23
       pot_max_voltage: 2.0
     gravity: 9.81
+    payload_mass: 0.0
     output_map: sensor
     initial_position:
     - 0.0

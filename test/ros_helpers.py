@@ -61,11 +61,11 @@ def make_executor(context) -> SingleThreadedExecutor:
 
 def node_process(module: str, *ros_args: str, args=(), env=None, **popen) -> subprocess.Popen:
     """
-    Start ``python -m transelevator_ros.<module>`` with ``--ros-args`` ``ros_args``.
+    Start ``python -m transelevator_ros.nodes.<module>`` with ``--ros-args`` ``ros_args``.
 
     The child inherits this process's DDS isolation (ROS_DOMAIN_ID, localhost discovery).
     """
-    command = [sys.executable, '-m', f'transelevator_ros.{module}', *args]
+    command = [sys.executable, '-m', f'transelevator_ros.nodes.{module}', *args]
     if ros_args:
         command += ['--ros-args', *ros_args]
     child_env = dict(os.environ)
@@ -132,7 +132,7 @@ class SimProbe:
         from std_msgs.msg import Float64
         from std_srvs.srv import SetBool, Trigger
 
-        from transelevator_ros.qos import command_qos
+        from transelevator_ros.nodes.qos import command_qos
 
         self.node = Node('sim_probe', namespace=namespace or '/', context=context,
                          parameter_overrides=[Parameter('use_sim_time', value=use_sim_time)])

@@ -25,10 +25,10 @@ import pytest
 from scipy.optimize import brentq
 from scipy.stats import ortho_group
 
-from transelevator_ros import analyze
-from transelevator_ros.model import TranselevatorModel
-from transelevator_ros.params import AXES, TranselevatorParams
-from transelevator_ros.simulate import constant_schedule, run
+from transelevator_ros.core.model import TranselevatorModel
+from transelevator_ros.core.params import AXES, TranselevatorParams
+from transelevator_ros.tools import analyze
+from transelevator_ros.tools.simulate import constant_schedule, run
 
 TABLE1 = TranselevatorParams()
 STRONG_LIFT = TABLE1.with_flat({'z.torque_constant': 1000.0})
@@ -414,7 +414,7 @@ def test_bad_options_exit_2(tmp_path, capsys):
 def test_the_module_runs_as_a_script(tmp_path):
     out = tmp_path / 'a.json'
     result = subprocess.run(
-        [sys.executable, '-m', 'transelevator_ros.analyze', '--windows', '--json', str(out)],
+        [sys.executable, '-m', 'transelevator_ros.tools.analyze', '--windows', '--json', str(out)],
         capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert 'MARGINALLY STABLE' in result.stdout

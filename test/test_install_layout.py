@@ -28,8 +28,8 @@ import sys
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-EXECUTABLES = ('sim_node', 'validator_node', 'simulate', 'analyze')
-FIND_DATA = ('from transelevator_ros import config; '
+EXECUTABLES = ('sim_node', 'validator_node', 'transelevator')
+FIND_DATA = ('from transelevator_ros.core import settings; '
              'print(config.share_directory()); print(config.load_params_file()[0].x.mass)')
 
 

@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 import numpy as np
 import pytest
 
-from transelevator_ros.metrics import (
+from transelevator_ros.core.metrics import (
     align, constant_signal, count_gaps, find_restarts, make_signal, NS_PER_S, overlap_window,
     rmse, shifted, squared_error_integrals, stamps_by_sequence, ValidationError, value_at,
     Window)

@@ -26,9 +26,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from transelevator_ros.model import (
-    DiscreteModel, FREE, HELD_LOWER, HELD_UPPER, ModelError, TranselevatorModel)
-from transelevator_ros.params import (
+from transelevator_ros.core.discrete import DiscreteModel
+from transelevator_ros.core.model import (
+    FREE, HELD_LOWER, HELD_UPPER, ModelError, TranselevatorModel)
+from transelevator_ros.core.params import (
     AxisParams, ParameterError, TABLE1_AXES, TranselevatorParams)
 
 DT = 1e-3

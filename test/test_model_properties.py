@@ -27,9 +27,10 @@ from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
 import pytest
 
-from transelevator_ros.model import (
-    DiscreteModel, FREE, MAX_INPUT_VOLTAGE, ModelError, TranselevatorModel)
-from transelevator_ros.params import (
+from transelevator_ros.core.discrete import DiscreteModel
+from transelevator_ros.core.model import (
+    FREE, MAX_INPUT_VOLTAGE, ModelError, TranselevatorModel)
+from transelevator_ros.core.params import (
     AXES, AXIS_FIELDS, GRAVITY_SPEC, TranselevatorParams)
 
 

@@ -17,9 +17,9 @@
 import pytest
 from ros_helpers import write_float64_bag
 
-from transelevator_ros.metrics import NS_PER_S
-from transelevator_ros.reference import (
-    DEFAULT_INPUT_TOPICS, DEFAULT_OUTPUT_TOPICS, load_bag, load_csv, load_paper,
+from transelevator_ros.core.metrics import NS_PER_S
+from transelevator_ros.core.reference import (
+    DEFAULT_INPUT_TOPICS, DEFAULT_OUTPUT_TOPICS, load_bag, load_csv,
     load_reference, ReferenceDataError)
 
 S = NS_PER_S
@@ -37,23 +37,6 @@ def test_the_paper_reference_holds_the_printed_constants_and_their_sources():
     assert 'Table 2' in ref.sources['rmse']
     assert ref.input_at(123 * S) == (14.0, 10.0, 4.0)
     assert all(s.stamps.tolist() == [0] for s in ref.inputs + ref.outputs)
-
-
-@pytest.mark.parametrize('text, match', [
-    ('inputs: {values: [14, 10]}\n', r'inputs.values must be a list of 3 numbers'),
-    ('inputs: {values: [14, 10, x]}\noutputs_final: {values: [1, 2, 3]}\n',
-     r'inputs.values must be numbers'),
-    ('inputs: {values: [14, 10, .nan]}\n', r'inputs.values must be finite'),
-    ('inputs: {values: [1, 2, 3]}\noutputs_final: {values: [1, 2, 3]}\n',
-     r'rmse must hold numbers e_u and e_y'),
-    ('[1, 2', r'not valid YAML'),
-    ('- 1\n', r'top level must be a mapping'),
-], ids=['short', 'non-numeric', 'nan', 'no-rmse', 'bad-yaml', 'list'])
-def test_a_malformed_paper_file_is_rejected_with_one_line(tmp_path, text, match):
-    path = tmp_path / 'paper.yaml'
-    path.write_text(text)
-    with pytest.raises(ReferenceDataError, match=match):
-        load_paper(path)
 
 
 def test_a_csv_series_is_read_with_its_origin_at_the_first_row(tmp_path):

@@ -18,7 +18,7 @@ Peers that come and go, and cranes that must not hear each other.
 - The command publisher (another process) dies mid-motion: the watchdog stops the axes.
 - Two cranes in two namespaces and two cranes in two DDS domains run at once: no cross-talk.
 
-Simulators run as subprocesses (``python -m transelevator_ros.sim_node``), the probes in this
+Simulators run as subprocesses (``python -m transelevator_ros.nodes.sim_node``), the probes in this
 process, each on a private rclpy Context.
 """
 
@@ -41,7 +41,7 @@ PUBLISHER = textwrap.dedent("""
     import sys, time
     import rclpy
     from std_msgs.msg import Float64
-    from transelevator_ros.qos import command_qos
+    from transelevator_ros.nodes.qos import command_qos
     rclpy.init()
     node = rclpy.create_node('doomed_controller')
     publisher = node.create_publisher(Float64, 'x/voltage_cmd', command_qos())

@@ -33,7 +33,7 @@ from rclpy.parameter import Parameter
 from ros_helpers import make_executor, node_process, ros_context, SimProbe, spin_for
 from ros_helpers import spin_until, stop_process
 
-from transelevator_ros.params import TranselevatorParams
+from transelevator_ros.core.params import TranselevatorParams
 
 TIMEOUT = 60.0
 BARRAGE_SECONDS = 4.0
@@ -48,7 +48,7 @@ BARRAGE = """
 import sys, time
 import rclpy
 from std_msgs.msg import Float64
-from transelevator_ros.qos import command_qos
+from transelevator_ros.nodes.qos import command_qos
 duration, rate = float(sys.argv[1]), float(sys.argv[2])
 values = [float(v) for v in sys.argv[3:]]
 rclpy.init()

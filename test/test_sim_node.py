@@ -28,10 +28,10 @@ import pytest
 from rclpy.parameter import Parameter
 from ros_helpers import make_executor, ros_context, SimProbe, spin_for, spin_until
 
-from transelevator_ros.model import TranselevatorModel
-from transelevator_ros.params import TranselevatorParams
-from transelevator_ros.sim_node import SimulationCore, StartupError, TranselevatorSimulator
-from transelevator_ros.simulate import InputSchedule, run
+from transelevator_ros.core.model import TranselevatorModel
+from transelevator_ros.core.params import TranselevatorParams
+from transelevator_ros.nodes.sim_node import SimulationCore, StartupError, TranselevatorSimulator
+from transelevator_ros.tools.simulate import InputSchedule, run
 
 TIMEOUT = 30.0
 PAPER_U = (14.0, 10.0, 4.0)

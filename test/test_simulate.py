@@ -23,14 +23,16 @@ import sys
 import numpy as np
 import pytest
 
-from transelevator_ros import config, simulate
-from transelevator_ros.model import DiscreteModel, TranselevatorModel
+from transelevator_ros.core import settings
+from transelevator_ros.core.discrete import DiscreteModel
+from transelevator_ros.core.model import TranselevatorModel
+from transelevator_ros.tools import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, '-m', 'transelevator_ros.simulate', *args],
+    return subprocess.run([sys.executable, '-m', 'transelevator_ros.tools.simulate', *args],
                           capture_output=True, text=True, cwd=cwd, timeout=120)
 
 
@@ -156,23 +158,23 @@ def test_a_bad_params_file_exits_2_naming_the_problem(tmp_path, text, message):
 
 
 def test_the_shipped_params_file_is_table_1_and_every_sim_node_default():
-    path = config.share_file(config.DEFAULT_PARAMS_FILE)
+    path = settings.share_file(settings.DEFAULT_PARAMS_FILE)
     assert path == ROOT / 'config' / 'transelevator.yaml'
-    assert path.read_text() == config.default_params_yaml()
-    params, output_map, flat = config.load_params_file(path)
-    assert params == config.TranselevatorParams() and output_map == 'sensor'
-    for name, setting in config.SIM_SETTINGS.items():
+    assert path.read_text() == settings.default_params_yaml()
+    params, output_map, flat = settings.load_params_file(path)
+    assert params == settings.TranselevatorParams() and output_map == 'sensor'
+    for name, setting in settings.SIM_SETTINGS.items():
         assert flat[name] == setting.default
 
 
 def test_installed_data_is_found_in_a_venv_prefix_without_ament(tmp_path, monkeypatch):
     share = tmp_path / 'share' / 'transelevator_ros' / 'config'
     share.mkdir(parents=True)
-    (share / 'transelevator.yaml').write_text(config.default_params_yaml())
-    monkeypatch.setattr(config, 'source_root', lambda: None)
+    (share / 'transelevator.yaml').write_text(settings.default_params_yaml())
+    monkeypatch.setattr(settings, 'source_root', lambda: None)
     monkeypatch.delenv('AMENT_PREFIX_PATH', raising=False)
     monkeypatch.setattr(sys, 'prefix', str(tmp_path))
-    assert config.share_file('config/transelevator.yaml') == share / 'transelevator.yaml'
+    assert settings.share_file('config/transelevator.yaml') == share / 'transelevator.yaml'
 
 
 def test_installed_data_is_found_through_the_ament_index(tmp_path, monkeypatch):
@@ -182,7 +184,7 @@ def test_installed_data_is_found_through_the_ament_index(tmp_path, monkeypatch):
     (marker / 'transelevator_ros').write_text('')
     (prefix / 'share' / 'transelevator_ros' / 'config').mkdir(parents=True)
     (prefix / 'share' / 'transelevator_ros' / 'config' / 'transelevator.yaml').write_text('x')
-    monkeypatch.setattr(config, 'source_root', lambda: None)
+    monkeypatch.setattr(settings, 'source_root', lambda: None)
     monkeypatch.setenv('AMENT_PREFIX_PATH', str(prefix))
     monkeypatch.setattr(sys, 'prefix', str(tmp_path / 'elsewhere'))
-    assert config.share_directory() == prefix / 'share' / 'transelevator_ros'
+    assert settings.share_directory() == prefix / 'share' / 'transelevator_ros'

@@ -18,7 +18,7 @@ validator_node against a live sim_node subprocess (real rclpy, real DDS, no laun
 The simulator runs 5x faster than real time and publishes ``/clock``; the validator runs
 with ``use_sim_time``, so a 2 s experiment takes well under a second of wall time plus
 discovery.  Recorded signals are checked against the offline simulator
-(:func:`transelevator_ros.simulate.run`) and the RMSE against the same eq. 52 computation on
+(:func:`transelevator_ros.tools.simulate.run`) and the RMSE against the same eq. 52 computation on
 the offline output; the bag is read back with ``rosbags``.
 """
 
@@ -35,11 +35,11 @@ from ros_helpers import node_process, ros_context, stop_process, write_float64_b
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from transelevator_ros.metrics import make_signal, NS_PER_S, rmse, shifted, Window
-from transelevator_ros.model import TranselevatorModel
-from transelevator_ros.qos import record_qos
-from transelevator_ros.reference import load_reference
-from transelevator_ros.simulate import constant_schedule, run
+from transelevator_ros.core.metrics import make_signal, NS_PER_S, rmse, shifted, Window
+from transelevator_ros.core.model import TranselevatorModel
+from transelevator_ros.core.reference import load_reference
+from transelevator_ros.nodes.qos import record_qos
+from transelevator_ros.tools.simulate import constant_schedule, run
 
 # 2x real time: fast enough for short tests, slow enough that a validator on a loaded 2-core
 # machine keeps its /clock current (at 5x under full load its clock lagged 0.64 s)

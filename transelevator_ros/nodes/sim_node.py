@@ -57,12 +57,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
-from .config import RCL_PARAMETERS, SIM_NODE_NAME, SIM_SETTINGS
-from .model import (DiscreteModel, FREE, HELD_LOWER, HELD_UPPER, ModelError, OUTPUT_MAPS,
-                    TranselevatorModel)
-from .params import (AXES, flat_parameter_names, flat_parameter_spec, ParameterError,
-                     TranselevatorParams)
 from .qos import command_qos, output_qos
+from ..core.discrete import DiscreteModel
+from ..core.model import (FREE, HELD_LOWER, HELD_UPPER, ModelError, OUTPUT_MAPS,
+                          TranselevatorModel)
+from ..core.params import (AXES, flat_parameter_names, flat_parameter_spec, ParameterError,
+                           TranselevatorParams)
+from ..core.settings import RCL_PARAMETERS, SIM_NODE_NAME, SIM_SETTINGS
 
 EXECUTORS = ('events', 'single')
 """Executors ``main`` can spin: ``events`` (rclpy.experimental.EventsExecutor) or ``single``."""

@@ -28,6 +28,8 @@ from dataclasses import dataclass, fields, replace
 import math
 from typing import Dict, Mapping, NamedTuple, Tuple
 
+from . import paper
+
 AXES = ('x', 'z', 'y')
 """Axis names in state order: travel (link 1), lift (link 2), fork (link 3)."""
 
@@ -56,7 +58,7 @@ AXIS_FIELDS: Dict[str, FieldSpec] = {
         'L', 'H', 'motor armature inductance L (eq. 16, Table 1)', 1e-6, True, 10.0),
     'torque_constant': FieldSpec(
         'km', 'N/A', 'motor constant km, force on the link per ampere (eq. 23, Table 1)',
-        1e-6, True, 1e3),
+        1e-6, True, 1e5),
     'back_emf_constant': FieldSpec(
         'kb', 'V s/rad', 'back-emf constant kb (eq. 17, Table 1)', 1e-6, True, 1e3),
     'mass': FieldSpec(
@@ -82,6 +84,13 @@ every parameter set inside them gives a model whose stepping stays finite (prope
 GRAVITY_SPEC = FieldSpec(
     'g', 'm/s^2', 'gravitational acceleration, acting on the lift z only (eq. 44)',
     0.0, True, 100.0)
+
+PAYLOAD_SPEC = FieldSpec(
+    'mp', 'kg', 'payload on the fork, added to the moved mass of every axis (eqs. 12-15)',
+    0.0, True, 1e3)
+
+GLOBAL_FIELDS: Dict[str, FieldSpec] = {'gravity': GRAVITY_SPEC, 'payload_mass': PAYLOAD_SPEC}
+"""Parameters that are not per axis, under their flat names."""
 
 
 @dataclass(frozen=True)
@@ -115,17 +124,11 @@ class AxisParams:
 
 
 TABLE1_AXES: Dict[str, AxisParams] = {
-    'x': AxisParams(22.8, 1.0, 42.5e-3, 10.0, 27.50, 2.9020, 12.56, 0.45, 2.36),
-    'z': AxisParams(125.5, 1.0, 96.1e-3, 1e-3, 0.014, 0.5480, 42.4115, 0.29, 2.3),
-    'y': AxisParams(17.0, 1.0, 29.9e-3, 1.0, 0.26, 0.150, 10.9956, 0.23, 2.0),
-}
-"""Table 1 of the paper, per axis."""
+    axis: AxisParams(*values) for axis, values in paper.TABLE1.items()}
+"""Table 1 of the paper, per axis (:data:`transelevator_ros.core.paper.TABLE1`)."""
 
-TABLE1_GRAVITY = 9.81
-"""Gravity used by the paper on the lift (eq. 44), m/s^2."""
-
-PAPER_INPUT_VOLTAGES = (14.0, 10.0, 4.0)
-"""Vf1..Vf3 of Table 1: the constant supply voltages U1..U3 of the paper's experiment."""
+TABLE1_GRAVITY = paper.GRAVITY
+"""Gravity used on the lift (eq. 44), m/s^2."""
 
 
 def check_value(name: str, spec: FieldSpec, value, axis: str = '') -> float:
@@ -159,16 +162,20 @@ def check_value(name: str, spec: FieldSpec, value, axis: str = '') -> float:
 @dataclass(frozen=True)
 class TranselevatorParams:
     """
-    All physical parameters of the machine: one :class:`AxisParams` per axis, and gravity.
+    All physical parameters of the machine: one :class:`AxisParams` per axis, gravity, payload.
 
-    Validated at construction: a non-finite value, or one outside its physical range
-    (:data:`AXIS_FIELDS`), raises :class:`ParameterError` naming parameter, axis and value.
+    The payload (kg on the fork) is carried by every axis: the fork moves it, the lift lifts it
+    and the travel carries it, so it adds to each moved mass as m3 adds to m23 and m13
+    (eqs. 12-15).  Validated at construction: a non-finite value, or one outside its physical
+    range (:data:`AXIS_FIELDS`, :data:`GLOBAL_FIELDS`), raises :class:`ParameterError` naming
+    parameter, axis and value.
     """
 
     x: AxisParams = TABLE1_AXES['x']
     z: AxisParams = TABLE1_AXES['z']
     y: AxisParams = TABLE1_AXES['y']
     gravity: float = TABLE1_GRAVITY
+    payload_mass: float = 0.0
 
     def __post_init__(self):
         for axis in AXES:
@@ -181,7 +188,8 @@ class TranselevatorParams:
                                     getattr(axis_params, f.name), axis)
                 for f in fields(AxisParams)}
             object.__setattr__(self, axis, AxisParams(**checked))
-        object.__setattr__(self, 'gravity', check_value('gravity', GRAVITY_SPEC, self.gravity))
+        for name, spec in GLOBAL_FIELDS.items():
+            object.__setattr__(self, name, check_value(name, spec, getattr(self, name)))
 
     @property
     def axes(self) -> Tuple[AxisParams, AxisParams, AxisParams]:
@@ -192,13 +200,18 @@ class TranselevatorParams:
         """Gravitational acceleration acting on axis ``index`` (only the lift z, eq. 44)."""
         return self.gravity if AXES[index] == 'z' else 0.0
 
+    def moved_mass(self, index: int) -> float:
+        """Mass moved by axis ``index`` (kg): its Table-1 mass plus the payload."""
+        return self.axes[index].mass + self.payload_mass
+
     def to_flat(self) -> Dict[str, float]:
         """Return the parameters under their flat names (``x.motor_resistance``, ...)."""
         flat = {}
         for axis in AXES:
             for f in fields(AxisParams):
                 flat[f'{axis}.{f.name}'] = getattr(getattr(self, axis), f.name)
-        flat['gravity'] = self.gravity
+        for name in GLOBAL_FIELDS:
+            flat[name] = getattr(self, name)
         return flat
 
     def with_flat(self, values: Mapping[str, object]) -> 'TranselevatorParams':
@@ -208,10 +221,10 @@ class TranselevatorParams:
         :raises ParameterError: an unknown name, or any invalid value (nothing is applied)
         """
         per_axis = {axis: {} for axis in AXES}
-        gravity = self.gravity
+        globals_ = {name: getattr(self, name) for name in GLOBAL_FIELDS}
         for name, value in values.items():
-            if name == 'gravity':
-                gravity = value
+            if name in GLOBAL_FIELDS:
+                globals_[name] = value
                 continue
             axis, _, field_name = name.partition('.')
             if axis not in per_axis or field_name not in AXIS_FIELDS:
@@ -220,7 +233,7 @@ class TranselevatorParams:
             per_axis[axis][field_name] = value
         return TranselevatorParams(
             **{axis: replace(getattr(self, axis), **per_axis[axis]) for axis in AXES},
-            gravity=gravity)
+            **globals_)
 
     @classmethod
     def from_flat(cls, values: Mapping[str, object]) -> 'TranselevatorParams':
@@ -230,13 +243,14 @@ class TranselevatorParams:
 
 def flat_parameter_names() -> Tuple[str, ...]:
     """All flat physical parameter names, in a stable order."""
-    return tuple(f'{axis}.{name}' for axis in AXES for name in AXIS_FIELDS) + ('gravity',)
+    return tuple(f'{axis}.{name}' for axis in AXES for name in AXIS_FIELDS) + tuple(
+        GLOBAL_FIELDS)
 
 
 def flat_parameter_spec(name: str) -> FieldSpec:
     """Return the :class:`FieldSpec` of a flat parameter name."""
-    if name == 'gravity':
-        return GRAVITY_SPEC
+    if name in GLOBAL_FIELDS:
+        return GLOBAL_FIELDS[name]
     axis, _, field_name = name.partition('.')
     if axis not in AXES or field_name not in AXIS_FIELDS:
         raise ParameterError(f'unknown parameter {name!r}')

@@ -220,4 +220,4 @@ def default_params_yaml() -> str:
         node[leaf] = value
     for name, setting in SIM_SETTINGS.items():
         tree[name] = setting.default
-    return yaml.safe_dump({SIM_NODE_NAME: {'ros__parameters': tree}}, sort_keys=False)
+    return yaml.safe_dump({'/**': {'ros__parameters': tree}}, sort_keys=False)

@@ -34,27 +34,18 @@ import numpy as np
 from scipy.linalg import expm, matrix_balance
 from scipy.optimize import brentq
 
-from .config import ConfigError, load_params_file, SIM_SETTINGS
-from .files import atomic_write
-from .model import FREE, ModelError, N_INPUTS, N_STATES, TranselevatorModel
-from .params import (AXES, AxisParams, PAPER_INPUT_VOLTAGES, ParameterError,
-                     TranselevatorParams)
 from .simulate import constant_schedule, InputError, run
+from ..core import paper
+from ..core.files import atomic_write
+from ..core.model import FREE, ModelError, N_INPUTS, N_STATES, TranselevatorModel
+from ..core.params import AXES, AxisParams, ParameterError, TranselevatorParams
+from ..core.settings import ConfigError, load_params_file, SIM_SETTINGS
 
-PAPER_POLYNOMIAL = (1.0, 2478.3, 1.9706e6, 6.1353e8, 6.7166e10, 1.7440e12, 7056e12,
-                    0.0, 0.0, 0.0)
-"""det(sI - A) as printed in section 6, coefficients of s^9 .. s^0 (7056e12 as printed)."""
-
-PAPER_ROOTS = (complex(-337.37, 285.77), complex(-337.37, -285.77),
-               complex(103.34, 167.10), complex(103.34, -167.10),
-               complex(-1279.4, 0.0), complex(-730.88, 0.0), 0j, 0j, 0j)
-"""The roots section 6 prints for its polynomial (its 'system eigenvalues')."""
-
-PAPER_FINAL_OUTPUTS = (2.0216, 2.2796, 1.4921)
-"""Y1..Y3 (V) that simulation and experiment both reach in Fig. 6."""
-
-PAPER_RMSE = {'e_u': 0.6553, 'e_y': 0.0080}
-"""Table 2: RMSE of eq. 52 for the input and output errors."""
+PAPER_POLYNOMIAL = paper.SECTION6_POLYNOMIAL
+PAPER_ROOTS = paper.SECTION6_ROOTS
+PAPER_FINAL_OUTPUTS = paper.FIG6_FINAL_OUTPUTS
+PAPER_RMSE = paper.TABLE2_RMSE
+PAPER_INPUT_VOLTAGES = paper.EXPERIMENT_INPUTS
 
 VERDICT_TOLERANCE = 1e-10
 """Relative tolerance of the stability verdict (times max(1, ||A||_2), see stability_verdict)."""
@@ -981,8 +972,9 @@ def write_json_atomically(text: str, path: str) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """Command-line parser of ``analyze``."""
     parser = argparse.ArgumentParser(
-        prog='analyze', description='Linear analysis of the transelevator model (Rubio et al. '
-        "2014) beside the paper's section 6.")
+        prog='transelevator analyze',
+        description='Linear analysis of the transelevator model (Rubio et al. 2014) beside '
+        "the paper's section 6.")
     parser.add_argument('--params', metavar='FILE.yaml',
                         help='sim_node parameter file (default: config/transelevator.yaml)')
     parser.add_argument('--json', metavar='FILE.json', help='also write the report as JSON')

@@ -28,10 +28,11 @@ from typing import NamedTuple, Optional, Sequence, TextIO
 
 import numpy as np
 
-from .config import ConfigError, load_params_file
-from .files import atomic_write, read_time_table
-from .model import DiscreteModel, ModelError, TranselevatorModel
-from .params import PAPER_INPUT_VOLTAGES
+from ..core.discrete import DiscreteModel
+from ..core.files import atomic_write, read_time_table
+from ..core.model import ModelError, TranselevatorModel
+from ..core.paper import EXPERIMENT_INPUTS as PAPER_INPUT_VOLTAGES
+from ..core.settings import ConfigError, load_params_file
 
 OUTPUT_COLUMNS = ('t', 'U1', 'U2', 'U3', 'X1', 'X2', 'X3', 'X4', 'X5', 'X6', 'X7', 'X8', 'X9',
                   'Y1', 'Y2', 'Y3')
@@ -134,8 +135,9 @@ def write_csv_atomically(result: Run, path: str) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """Command-line parser of ``simulate``."""
     parser = argparse.ArgumentParser(
-        prog='simulate', description='Offline transelevator simulator (Rubio et al. 2014): '
-        'writes t,U1..U3,X1..X9,Y1..Y3 as CSV, one row per step.')
+        prog='transelevator simulate',
+        description='Offline transelevator simulator (Rubio et al. 2014): writes '
+        't,U1..U3,X1..X9,Y1..Y3 as CSV, one row per step.')
     source = parser.add_mutually_exclusive_group()
     source.add_argument('--voltages', nargs=3, type=float, metavar=('U1', 'U2', 'U3'),
                         help="constant voltages, V (default: the paper's 14 10 4)")

@@ -63,15 +63,16 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
-from .config import VALIDATOR_NODE_NAME
-from .files import atomic_write
-from .metrics import (
+from .qos import command_qos, record_qos
+from ..core import paper
+from ..core.files import atomic_write
+from ..core.metrics import (
     count_gaps, find_restarts, make_signal, NS_PER_S, overlap_window, rmse, shifted,
     stamps_by_sequence, ValidationError, Window)
-from .qos import command_qos, record_qos
-from .reference import (
+from ..core.reference import (
     DEFAULT_INPUT_TOPICS, DEFAULT_OUTPUT_TOPICS, load_reference, Reference,
     ReferenceDataError)
+from ..core.settings import VALIDATOR_NODE_NAME
 
 EXIT_OK, EXIT_THRESHOLD, EXIT_INCOMPLETE = 0, 1, 2
 EXECUTORS = ('single', 'events')
@@ -683,8 +684,10 @@ class ValidatorNode(Node):
             'rmse_u': None, 'rmse_y': None,
             'rmse_u_per_channel': None, 'rmse_y_per_channel': None,
             'final_errors_u': None, 'final_errors_y': None,
-            'paper': {'table2': {'rmse_u': 0.6553, 'rmse_y': 0.0080, 'where': 'Table 2'},
-                      'final_y': [2.0216, 2.2796, 1.4921], 'inputs': [14.0, 10.0, 4.0]},
+            'paper': {'table2': {'rmse_u': paper.TABLE2_RMSE['e_u'],
+                                 'rmse_y': paper.TABLE2_RMSE['e_y'], 'where': 'Table 2'},
+                      'final_y': list(paper.FIG6_FINAL_OUTPUTS),
+                      'inputs': list(paper.EXPERIMENT_INPUTS)},
             'reference': {'source': ref.name, 'kind': ref.kind, 'constant': ref.constant,
                           'sources': ref.sources, 'table2': ref.table2},
             'parameters': {k: (list(v) if isinstance(v, (list, tuple)) else v)
@@ -896,15 +899,18 @@ class ValidatorNode(Node):
 
     def _log_table(self):
         report = self.report
+        table2 = paper.TABLE2_RMSE
         lines = ['', f'{"quantity":<28}{"paper (Table 2 / Fig. 6)":>26}{"computed":>12}',
-                 f'{"RMSE e_u (eq. 52)":<28}{0.6553:>26.4f}{self._fmt(report["rmse_u"]):>12}',
-                 f'{"RMSE e_y (eq. 52)":<28}{0.0080:>26.4f}{self._fmt(report["rmse_y"]):>12}']
+                 f'{"RMSE e_u (eq. 52)":<28}{table2["e_u"]:>26.4f}'
+                 f'{self._fmt(report["rmse_u"]):>12}',
+                 f'{"RMSE e_y (eq. 52)":<28}{table2["e_y"]:>26.4f}'
+                 f'{self._fmt(report["rmse_y"]):>12}']
         for key in ('u', 'y'):
             per = report.get(f'rmse_{key}_per_channel') or {}
             for name, value in per.items():
                 lines.append(f'{"  RMSE " + name:<28}{"-":>26}{self._fmt(value):>12}')
         finals = report.get('final_values_y') or {}
-        paper_final = dict(zip(('Y1', 'Y2', 'Y3'), (2.0216, 2.2796, 1.4921)))
+        paper_final = dict(zip(('Y1', 'Y2', 'Y3'), paper.FIG6_FINAL_OUTPUTS))
         for name, values in finals.items():
             lines.append(f'{"final " + name + " (V)":<28}{paper_final[name]:>26.4f}'
                          f'{values["recorded"]:>12.4f}')

@@ -17,9 +17,9 @@ Reference ("real") data for the validator, pure (no rclpy): the paper's, a CSV o
 
 Three sources, chosen by :func:`load_reference`'s ``source``:
 
-- ``'paper'``: ``data/paper_reference.yaml``, the constants the paper prints (U = 14, 10, 4 V;
-  final Y = 2.0216, 2.2796, 1.4921 V; Table 2).  A constant reference: one sample at t = 0,
-  held (compared as the paper does, the constant against the recorded signals).
+- ``'paper'``: the constants the paper prints (:mod:`transelevator_ros.core.paper`: the
+  experiment's inputs, Fig. 6's final outputs, Table 2).  A constant reference: one sample at
+  t = 0, held (compared as the paper does, the constant against the recorded signals).
 - a CSV file with header ``t,U1,U2,U3,Y1,Y2,Y3`` (t in s, volts; extra columns ignored):
   a time series, zero-order hold between rows, time origin at its first row.  A single row
   is a constant reference.
@@ -31,19 +31,16 @@ Three sources, chosen by :func:`load_reference`'s ``source``:
 All stamps of a :class:`Reference` are integer nanoseconds from its origin (t = 0).
 """
 
-import math
 from pathlib import Path
 from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
-import yaml
 
-from .config import ConfigError, share_file
+from . import paper
 from .files import read_time_table
 from .metrics import make_signal, NS_PER_S, Signal, ValidationError, value_at
 
 PAPER = 'paper'
-PAPER_FILE = 'data/paper_reference.yaml'
 CSV_COLUMNS = ('t', 'U1', 'U2', 'U3', 'Y1', 'Y2', 'Y3')
 INPUT_NAMES = ('U1', 'U2', 'U3')
 OUTPUT_NAMES = ('Y1', 'Y2', 'Y3')
@@ -89,57 +86,19 @@ def _error(message: str) -> ReferenceDataError:
     return ReferenceDataError(message)
 
 
-def _finite_triple(path, tree, key: str) -> Tuple[float, float, float]:
-    section = tree.get(key)
-    values = section.get('values') if isinstance(section, dict) else None
-    if not isinstance(values, list) or len(values) != 3:
-        raise _error(f'{path}: {key}.values must be a list of 3 numbers')
-    try:
-        numbers = tuple(float(v) for v in values)
-    except (TypeError, ValueError):
-        raise _error(f'{path}: {key}.values must be numbers, got {values!r}') from None
-    if not all(math.isfinite(v) for v in numbers):
-        raise _error(f'{path}: {key}.values must be finite, got {values!r}')
-    return numbers
-
-
-def load_paper(path=None) -> Reference:
-    """
-    Load the paper's reference from ``data/paper_reference.yaml`` (or ``path``).
-
-    :raises ReferenceDataError: file missing or malformed
-    """
-    try:
-        path = Path(path) if path is not None else share_file(PAPER_FILE)
-    except ConfigError as exc:
-        raise _error(f'paper reference: {exc}') from None
-    try:
-        tree = yaml.safe_load(path.read_text(encoding='utf-8'))
-    except OSError as exc:
-        raise _error(f'{path}: cannot read ({exc.strerror})') from None
-    except yaml.YAMLError:
-        raise _error(f'{path}: not valid YAML') from None
-    if not isinstance(tree, dict):
-        raise _error(f'{path}: top level must be a mapping')
-    inputs = _finite_triple(path, tree, 'inputs')
-    outputs = _finite_triple(path, tree, 'outputs_final')
-    rmse = tree.get('rmse')
-    try:
-        table2 = {'e_u': float(rmse['e_u']), 'e_y': float(rmse['e_y'])}
-    except (KeyError, TypeError, ValueError):
-        raise _error(f'{path}: rmse must hold numbers e_u and e_y') from None
+def load_paper() -> Reference:
+    """Return the paper's constant reference (:mod:`transelevator_ros.core.paper`)."""
     sources = {
-        'file': str(path),
-        'paper': str(tree.get('source', '')).strip(),
-        'inputs': str(tree['inputs'].get('where', '')).strip(),
-        'outputs_final': str(tree['outputs_final'].get('where', '')).strip(),
-        'rmse': str(rmse.get('where', '')).strip(),
+        'paper': paper.CITATION,
+        'inputs': paper.WHERE['inputs'],
+        'outputs_final': paper.WHERE['outputs_final'],
+        'rmse': paper.WHERE['rmse'],
     }
     return Reference(
         PAPER, 'paper',
-        tuple(make_signal(n, [0], [v]) for n, v in zip(INPUT_NAMES, inputs)),
-        tuple(make_signal(n, [0], [v]) for n, v in zip(OUTPUT_NAMES, outputs)),
-        True, table2, sources)
+        tuple(make_signal(n, [0], [v]) for n, v in zip(INPUT_NAMES, paper.EXPERIMENT_INPUTS)),
+        tuple(make_signal(n, [0], [v]) for n, v in zip(OUTPUT_NAMES, paper.FIG6_FINAL_OUTPUTS)),
+        True, dict(paper.TABLE2_RMSE), sources)
 
 
 def _from_table(name: str, kind: str, times_ns: np.ndarray, table: np.ndarray,
