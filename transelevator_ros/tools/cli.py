@@ -23,6 +23,10 @@ SUBCOMMANDS = {
                  'run the model offline on an input schedule, write a CSV'),
     'analyze': ('transelevator_ros.tools.analyze',
                 'linear analysis of the model beside section 6 of the paper'),
+    'excite': ('transelevator_ros.tools.excite',
+               'write an identification input schedule (PRBS, steps, chirp) as CSV'),
+    'identify': ('transelevator_ros.tools.identify',
+                 'fit the model to a recording (CSV or bag), write a params file'),
 }
 """Subcommand name: (module with a ``main(argv)``, one-line summary)."""
 
