@@ -25,8 +25,8 @@ Table-1 parameter scaled by a uniform factor in 1 +- 0.3; the default ``excite``
    of the readings against the noise-free outputs);
 3. the time to identify all three axes (wall and CPU), beside the baseline of one
    DiscreteModel run of the same schedule, measured in the same run (the machine is shared);
-4. on x, the bound reached by the default excitation beside the paper's experiment (14 V
-   held) and a 1 s step schedule, on the nominal model.
+4. on x, the bound reached by the default excitation beside a 20 ms PRBS, the paper's
+   experiment (14 V held) and a 1 s step schedule, on the nominal model.
 """
 
 import argparse
@@ -106,11 +106,14 @@ def x_bounds(duration):
     steps = int(round(duration / 1e-3))
     nominal = TranselevatorParams()
     designed = design_schedule(duration, seed=1).u
+    prbs = design_schedule(duration, seed=1, excitations={
+        'x': AxisExcitation('prbs', 24.0, 0.02, (1.0, 2.0))}).u
     paper = np.tile([14.0, 0.0, 0.0], (steps, 1))
     slow = design_schedule(duration, seed=1, excitations={
         'x': AxisExcitation('steps', 14.0, 1.0, (1.0, 2.0))}).u
     out = {}
-    for label, u in (('default excite (PRBS 24 V, 20 ms)', designed),
+    for label, u in (('default excite (steps 24 V every 30 ms)', designed),
+                     ('PRBS 24 V, 20 ms bits', prbs),
                      ('paper experiment (14 V held)', paper),
                      ('steps 14 V every 1 s', slow)):
         recording, _ = record(nominal, u, noise_std=NOISE, adc_bits=ADC_BITS, seed=3)
@@ -140,15 +143,20 @@ def main():
         print(f'  rig {seed}: ' + '  '.join(f'{a} {100 * v:.2e} %' for a, v in worst.items()))
     print(f'\n2. noise {1000 * NOISE:g} mV + {ADC_BITS}-bit ADC: error, SE, CRLB (relative, '
           '%), error/SE, SE/CRLB')
-    timings = []
+    timings, scores = [], []
     for seed in range(args.rigs):
         rows, ratio, floor, wall, cpu = noisy(perturbed_params(seed), schedule, 100 + seed)
         timings.append((wall, cpu))
         print(f'  rig {seed}: e_y after / noise floor = {ratio:.4f} (floor {floor:.5f} V); '
               f'identify {wall:.2f} s wall, {cpu:.2f} s CPU ({wall / baseline:.0f}x baseline)')
+        scores += [(abs(z), se / crlb) for *_, se, crlb, z in rows]
         for name, symbol, error, se, crlb, z in rows:
             print(f'    {name} {symbol:5s} error {100 * error:+8.3f}  SE {100 * se:7.3f}  '
                   f'CRLB {100 * crlb:7.3f}  error/SE {z:+5.2f}  SE/CRLB {se / crlb:5.2f}')
+    within = sum(z <= 3.0 for z, _ in scores)
+    ratios = [r for _, r in scores]
+    print(f'  {within} of {len(scores)} estimates within 3 SE of the truth; SE/CRLB from '
+          f'{min(ratios):.2f} to {max(ratios):.2f}')
     walls, cpus = zip(*timings)
     print(f'\n3. identify (3 axes, {args.duration:g} s at 1 kHz): wall median '
           f'{np.median(walls):.2f} s (max {max(walls):.2f}), CPU median {np.median(cpus):.2f} s'

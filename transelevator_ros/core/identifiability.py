@@ -35,7 +35,6 @@ physical parameter per combination (:data:`SOLVE_ORDER`, skipping those held by 
 holding every other parameter at its given value.
 """
 
-import math
 from typing import Dict, Iterable, List, Mapping, NamedTuple, Sequence, Tuple
 
 import numpy as np
@@ -101,11 +100,6 @@ def coefficients(params: TranselevatorParams, axis: int) -> AxisCoefficients:
     return AxisCoefficients(combination_value('a1', params, axis),
                             combination_value('a0', params, axis),
                             combination_value('b0', params, axis), hold, ax.pot_max_voltage)
-
-
-def hold_from(a1: float, b0: float, c: float, gravity: float) -> float:
-    """Return the holding voltage m g R / km = a1 c g / b0 (docs/identification.md)."""
-    return a1 * c * gravity / b0
 
 
 def identifiable(axis: int, gravity: float, upper_stop: bool) -> Tuple[str, ...]:
@@ -178,8 +172,3 @@ def solve_axis(params: TranselevatorParams, axis: int, values: Mapping[str, floa
         raise SolveError(f'the fitted combinations need {exc}; hold other parameters '
                          '(--fix) so that it can stay physical') from None
     return flat
-
-
-def relative(value: float, reference: float) -> float:
-    """Relative difference (value - reference) / reference."""
-    return (value - reference) / reference if reference else math.inf

@@ -53,7 +53,7 @@ FIT_SYMBOLS = ('gain', 'lag', 'a0', 'hold', 'vmax')
 The fit's coordinates, all logs: the velocity gain b0/a0 (V/s per V), the lag a1/a0 (s), a0,
 the holding voltage and Vomax.  The gain and the lag are what an axis's output shows first
 and best; a0 is then nearly uncorrelated with them (on x its error is ~15 % where the gain's
-is 0.05 %), so the trust region is not stretched along a valley of a1, a0, b0.
+is 0.01 %), so the trust region is not stretched along a valley of a1, a0, b0.
 """
 
 LOG_ROWS = {'a1': {'lag': 1.0, 'a0': 1.0}, 'a0': {'a0': 1.0}, 'b0': {'gain': 1.0, 'a0': 1.0},
