@@ -48,7 +48,10 @@
     adc_bits: 0
     seed: 0
     real_time_factor: 1.0
-    publish_clock: false
+    publish_clock: true
+    lockstep: false
+    command_reliability: reliable
+    publish_axis_topics: true
     joint_names:
     - x_travel
     - z_lift

@@ -69,7 +69,17 @@ SIM_SETTINGS: Dict[str, Setting] = {
     'seed': Setting(0, '', 'seed of the sensor-noise generator', 0, 2 ** 31 - 1),
     'real_time_factor': Setting(1.0, '', 'simulated seconds per wall second (1 = real time, '
                                 '0 = as fast as possible)', 0.0, 1000.0),
-    'publish_clock': Setting(False, '', 'publish rosgraph_msgs/Clock on /clock'),
+    'publish_clock': Setting(True, '', 'publish rosgraph_msgs/Clock on /clock (the stamps are '
+                             'simulated time either way)'),
+    'lockstep': Setting(False, '', 'advance only as far as commands allow: a voltage_cmd '
+                        'message moves the horizon one publish period on, a '
+                        'voltage_cmd_stamped message up to its stamp (deterministic '
+                        'turn-taking; real_time_factor is then ignored)'),
+    'command_reliability': Setting('reliable', '', 'QoS reliability of the command '
+                                   'subscriptions: reliable or best_effort (matches any '
+                                   'publisher, but a reliable one then may lose commands)'),
+    'publish_axis_topics': Setting(True, '', 'also publish the per-axis std_msgs/Float64 '
+                                   '{x,z,y}/pot_voltage (off saves time in fast mode)'),
     'joint_names': Setting(['x_travel', 'z_lift', 'y_fork'], '', 'JointState names x z y'),
     'diagnostics_rate': Setting(1.0, 'Hz', 'rate of /diagnostics (wall clock)', 0.01, 100.0),
     'max_lag': Setting(1.0, 's', 'paced modes: longest backlog of simulated time that is caught '

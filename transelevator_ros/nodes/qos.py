@@ -19,17 +19,28 @@ QoS profiles of the transelevator topics, in one place (node side: imports rclpy
   deep history: a RELIABLE offer matches both a BEST_EFFORT subscriber (a controller using
   ``qos_profile_sensor_data``, which then gets the newest samples and never stalls the
   simulator) and a RELIABLE one (the validator, which loses nothing).
-- Commands (``*/voltage_cmd``) are RELIABLE, KEEP_LAST with a short queue: only the newest
-  command matters, and a flood cannot build up memory or latency in the simulator.
+- Commands (``*/voltage_cmd``, ``voltage_cmd``) are KEEP_LAST with a short queue: only the
+  newest command matters, and a flood cannot build up memory or latency in the simulator.
+  RELIABLE by default; ``command_reliability: best_effort`` makes the subscriptions
+  BEST_EFFORT, which matches best-effort publishers too (reliable ones then may lose).
+- Stamped commands (``voltage_cmd_stamped``) are a schedule: every one matters, so they are
+  kept with a deep history (a driver sending a whole schedule ahead loses none).
+- ``applied_voltages``, the record of the inputs, is RELIABLE with a deep history.
+- ``/clock`` follows the usual clock QoS (depth 1; a RELIABLE offer matches rclpy's
+  BEST_EFFORT time-source subscription).
 - The validator's recording subscriptions are RELIABLE with a history deep enough for its
   executor to fall behind by a second at the simulator's highest publish rate.
 """
 
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 OUTPUT_DEPTH = 100
 COMMAND_DEPTH = 10
+SCHEDULE_DEPTH = 10000
 RECORD_DEPTH = 1000
+
+RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
+               'best_effort': ReliabilityPolicy.BEST_EFFORT}
 
 
 def output_qos() -> QoSProfile:
@@ -39,10 +50,42 @@ def output_qos() -> QoSProfile:
                       durability=DurabilityPolicy.VOLATILE)
 
 
-def command_qos() -> QoSProfile:
+def command_qos(reliability: str = 'reliable') -> QoSProfile:
     """Return the QoS of the command topics (simulator subscriptions, command publishers)."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=COMMAND_DEPTH,
+                      reliability=RELIABILITY[reliability],
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def schedule_qos(reliability: str = 'reliable') -> QoSProfile:
+    """Return the QoS of ``voltage_cmd_stamped`` (a schedule: a deep history)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SCHEDULE_DEPTH,
+                      reliability=RELIABILITY[reliability],
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def applied_qos() -> QoSProfile:
+    """Return the QoS of ``applied_voltages``: reliable, deep history."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def clock_qos() -> QoSProfile:
+    """Return the /clock QoS: reliable, depth 1 (matches rclpy's best-effort time source)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def lossless_qos() -> QoSProfile:
+    """
+    Return the QoS of a subscriber that must lose no sample: reliable, KEEP_ALL.
+
+    With it, fast mode and lockstep wait for the subscriber (flow control); in paced mode it
+    keeps every sample its executor has not taken yet.
+    """
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 
 

@@ -13,11 +13,14 @@
 # limitations under the License.
 
 """
-Offline simulator: the model core without a ROS graph, writing a CSV trajectory.
+Offline simulator: the same machine as sim_node without a ROS graph, writing a trajectory.
 
-Usage: ``simulate --voltages 14 10 4 --duration 5 --output run.csv`` (the paper's
-experiment is the default input), or ``--inputs FILE.csv`` with columns ``t,U1,U2,U3`` whose
-rows hold until the next row's time.  Malformed input exits with status 2 and one line.
+Usage: ``transelevator simulate --voltages 14 10 4 --duration 5 --output run.csv`` (the
+paper's experiment is the default input), or ``--inputs FILE.csv`` with columns
+``t,U1,U2,U3`` whose rows hold until the next row's time.  The actuator's voltage limit and
+the sensor's noise and ADC are those of the params file (sim_node's parameters) unless given
+on the command line, so that ``simulate`` and ``sim_node`` are one machine.  Malformed input
+exits with status 2 and one line.
 """
 
 import argparse
@@ -31,8 +34,12 @@ import numpy as np
 from ..core.discrete import DiscreteModel
 from ..core.files import atomic_write, read_time_table
 from ..core.model import ModelError, TranselevatorModel
+from ..core.pacing import PublishGrid
 from ..core.paper import EXPERIMENT_INPUTS as PAPER_INPUT_VOLTAGES
-from ..core.settings import ConfigError, load_params_file
+from ..core.sensor import PotSensor, SensorError
+from ..core.settings import ConfigError, load_params_file, SIM_SETTINGS
+from ..core.simulation import (check_voltage_limit, clamp_voltages, DEFAULT_VOLTAGE_LIMIT,
+                               SimulationError)
 
 OUTPUT_COLUMNS = ('t', 'U1', 'U2', 'U3', 'X1', 'X2', 'X3', 'X4', 'X5', 'X6', 'X7', 'X8', 'X9',
                   'Y1', 'Y2', 'Y3')
@@ -101,19 +108,55 @@ def step_count(duration: float, dt: float) -> int:
     return int(steps)
 
 
+class Machine(NamedTuple):
+    """The actuator and sensor settings of a run (the same as sim_node's parameters)."""
+
+    voltage_limit: Sequence[float] = DEFAULT_VOLTAGE_LIMIT
+    noise_std: float = 0.0
+    adc_bits: int = 0
+    seed: int = 0
+
+
+def output_rows(steps: int, dt: float, output_rate: Optional[float]) -> np.ndarray:
+    """Step indices of the output grid: every step, or every 1/output_rate s (sim_node's)."""
+    if output_rate is None:
+        return np.arange(steps + 1)
+    if not math.isfinite(output_rate) or output_rate <= 0.0 or output_rate * dt > 1.0 + 1e-12:
+        raise InputError(f'--output-rate must be in (0, 1/dt] Hz, got {output_rate!r}')
+    grid = PublishGrid(1.0 / dt, output_rate)
+    return np.array(grid.due_until(steps))
+
+
 def run(model: TranselevatorModel, schedule: InputSchedule, duration: float, dt: float,
-        initial_position=(0.0, 0.0, 0.0)) -> Run:
-    """Simulate ``schedule`` for ``duration`` s from rest at ``initial_position``."""
+        initial_position=(0.0, 0.0, 0.0), machine: Machine = Machine(),
+        output_rate: Optional[float] = None) -> Run:
+    """
+    Simulate ``schedule`` for ``duration`` s from rest at ``initial_position``.
+
+    The inputs go through the actuator's voltage limit and the outputs through the sensor
+    (noise, ADC) exactly as in sim_node: one noise draw per row of the output grid.
+    """
     steps = step_count(duration, dt)
     try:
         x0 = model.initial_state(initial_position)
-    except ModelError as exc:
-        raise InputError(f'--initial-position: {exc}') from None
+        sensor = PotSensor(model, machine.noise_std, machine.adc_bits, machine.seed)
+        limits = check_voltage_limit(machine.voltage_limit)
+    except (ModelError, SensorError, SimulationError) as exc:
+        raise InputError(str(exc)) from None
+    rows = output_rows(steps, dt, output_rate)
     discrete = DiscreteModel(model, dt)
-    inputs = schedule.per_step(steps + 1, dt)
-    states = discrete.simulate(x0, inputs[:-1])
-    times = np.arange(steps + 1) * dt
-    return Run(times, inputs, states, model.output(states))
+    inputs = clamp_voltages(schedule.per_step(steps + 1, dt), limits)
+    states = discrete.simulate(x0, inputs[:-1])[rows]
+    return Run(rows * dt, inputs[rows], states, sensor.read(states))
+
+
+def machine_from(flat, args) -> Machine:
+    """Return the run's machine: command-line options first, then the params file's."""
+    def pick(option, name):
+        return option if option is not None else flat.get(name, SIM_SETTINGS[name].default)
+    return Machine(pick(args.voltage_limit, 'voltage_limit'),
+                   float(pick(args.noise_std, 'sensor_noise_std')),
+                   int(pick(args.adc_bits, 'adc_bits')), int(pick(args.seed, 'seed')))
 
 
 def write_csv(result: Run, stream: TextIO) -> None:
@@ -144,11 +187,23 @@ def build_parser() -> argparse.ArgumentParser:
     source.add_argument('--inputs', metavar='FILE.csv',
                         help="CSV t,U1,U2,U3; each row holds until the next row's time")
     parser.add_argument('--duration', type=float, default=10.0, help='s (default 10)')
-    parser.add_argument('--dt', type=float, default=0.001, help='step, s (default 0.001)')
-    parser.add_argument('--initial-position', nargs=3, type=float, default=(0.0, 0.0, 0.0),
-                        metavar=('X', 'Z', 'Y'), help='m, at rest (default 0 0 0)')
+    parser.add_argument('--dt', type=float, default=None,
+                        help='step, s (default 1/physics_rate of the params file: 0.001)')
+    parser.add_argument('--initial-position', nargs=3, type=float, default=None,
+                        metavar=('X', 'Z', 'Y'),
+                        help="m, at rest (default the params file's initial_position: 0 0 0)")
     parser.add_argument('--params', metavar='FILE.yaml',
-                        help='sim_node parameter file (default: config/transelevator.yaml)')
+                        help='sim_node parameter file (default: config/transelevator.yaml, '
+                        'Table 1); its voltage_limit, sensor and rate settings apply too')
+    machine = parser.add_argument_group('actuator and sensor (default: the params file)')
+    machine.add_argument('--voltage-limit', nargs=3, type=float, metavar=('V1', 'V2', 'V3'),
+                         help='per-axis |U| limit, V (inputs beyond are clamped; default 24)')
+    machine.add_argument('--noise-std', type=float, help='sensor noise std, V (default 0)')
+    machine.add_argument('--adc-bits', type=int, help='ADC bits over 0..Vomax (default 0: off)')
+    machine.add_argument('--seed', type=int, help='seed of the sensor noise (default 0)')
+    parser.add_argument('--output-rate', type=float, metavar='HZ',
+                        help="one row every 1/HZ s (sim_node's publish_rate grid and noise "
+                        'draws); default: every step')
     parser.add_argument('--output', metavar='FILE.csv', help='output CSV (default stdout)')
     return parser
 
@@ -158,13 +213,18 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        params, output_map, _ = load_params_file(args.params)
+        params, output_map, flat = load_params_file(args.params)
         model = TranselevatorModel(params, output_map)
+        dt = args.dt if args.dt is not None else 1.0 / float(
+            flat.get('physics_rate', SIM_SETTINGS['physics_rate'].default))
+        position = args.initial_position if args.initial_position is not None else flat.get(
+            'initial_position', SIM_SETTINGS['initial_position'].default)
         if args.inputs is not None:
             schedule = read_input_schedule(args.inputs)
         else:
             schedule = constant_schedule(args.voltages or PAPER_INPUT_VOLTAGES)
-        result = run(model, schedule, args.duration, args.dt, args.initial_position)
+        result = run(model, schedule, args.duration, dt, position, machine_from(flat, args),
+                     args.output_rate)
         if args.output:
             write_csv_atomically(result, args.output)
         else:

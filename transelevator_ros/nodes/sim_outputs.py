@@ -1,0 +1,128 @@
+# Copyright 2026 The transelevator_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The simulator's output topics: samples stamped with simulated time, and the applied inputs.
+
+Per output sample (a physics step on the publish grid), in this order: ``/clock`` (when
+enabled), ``{x,z,y}/pot_voltage`` (std_msgs/Float64, when enabled), ``pot_voltages``
+(geometry_msgs/Vector3Stamped: x = Y1, y = Y3, z = Y2, the crane's own x/y/z axes),
+``joint_states`` (sensor_msgs/JointState, the true state).  Every stamp is the simulated time
+of the sample, ``step / physics_rate``.  ``applied_voltages`` (Vector3Stamped, same axis
+mapping: x = U1, y = U3, z = U2) is published at every change of the applied input.
+"""
+
+import array
+from typing import Sequence, Tuple
+
+from builtin_interfaces.msg import Time as TimeMsg
+from geometry_msgs.msg import Vector3Stamped
+import numpy as np
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from .qos import applied_qos, clock_qos, output_qos
+from ..core.params import AXES
+
+NS_PER_S = 1_000_000_000
+
+
+def time_msg(nanoseconds: int) -> TimeMsg:
+    """Return a builtin_interfaces/Time of ``nanoseconds``."""
+    sec, nanosec = divmod(int(nanoseconds), NS_PER_S)
+    return TimeMsg(sec=sec, nanosec=nanosec)
+
+
+def vector_msg(stamp: TimeMsg, values: Sequence[float]) -> Vector3Stamped:
+    """Return a Vector3Stamped of per-axis values in state order (x, z, y)."""
+    message = Vector3Stamped()
+    message.header.stamp = stamp
+    message.vector.x, message.vector.z, message.vector.y = (float(v) for v in values)
+    return message
+
+
+def vector_values(message: Vector3Stamped) -> Tuple[float, float, float]:
+    """Per-axis values (x, z, y) of a Vector3Stamped (the inverse of :func:`vector_msg`)."""
+    return (message.vector.x, message.vector.z, message.vector.y)
+
+
+class SampleOutputs:
+    """
+    The publishers of one crane's output samples.
+
+    :param node: the node that owns the publishers (relative names)
+    :param physics_rate: Hz, for the stamps
+    :param joint_names: the JointState names (x z y)
+    :param publish_clock: also publish ``/clock``
+    :param axis_topics: also publish the per-axis Float64 ``pot_voltage`` topics
+    """
+
+    def __init__(self, node: Node, physics_rate: float, joint_names: Sequence[str],
+                 publish_clock: bool, axis_topics: bool):
+        self._ns_per_step = NS_PER_S / float(physics_rate)
+        qos = output_qos()
+        self._pot_publishers = ([node.create_publisher(Float64, f'{axis}/pot_voltage', qos)
+                                 for axis in AXES] if axis_topics else [])
+        self._pots_publisher = node.create_publisher(Vector3Stamped, 'pot_voltages', qos)
+        self._joint_publisher = node.create_publisher(JointState, 'joint_states', qos)
+        self._applied_publisher = node.create_publisher(Vector3Stamped, 'applied_voltages',
+                                                        applied_qos())
+        self._clock_publisher = (node.create_publisher(ClockMsg, '/clock', clock_qos())
+                                 if publish_clock else None)
+        self._pot_messages = [Float64() for _ in self._pot_publishers]
+        self._pots = Vector3Stamped()
+        self._joint = JointState()
+        self._joint.name = list(joint_names)
+        self._clock = ClockMsg()
+        self.samples = 0
+
+    def set_joint_names(self, names: Sequence[str]) -> None:
+        """Use ``names`` in the JointState messages from now on."""
+        self._joint.name = list(names)
+
+    def stamp(self, step: int) -> TimeMsg:
+        """Return the simulated time of ``step`` as a message."""
+        return time_msg(round(step * self._ns_per_step))
+
+    def publish(self, steps: Sequence[int], states: np.ndarray, volts: np.ndarray,
+                forces: np.ndarray) -> None:
+        """Publish the samples of ``steps``: states (n, 9), pot volts (n, 3), forces (n, 3)."""
+        rows = zip(steps, volts.tolist(), states[:, 0::3].tolist(), states[:, 1::3].tolist(),
+                   forces.tolist())
+        pots, joint = self._pots, self._joint
+        axis_pots = list(zip(self._pot_messages, self._pot_publishers))
+        for step, pot, position, velocity, effort in rows:
+            stamp = self.stamp(step)
+            if self._clock_publisher is not None:
+                self._clock.clock = stamp
+                self._clock_publisher.publish(self._clock)
+            for (message, publisher), value in zip(axis_pots, pot):
+                message.data = value
+                publisher.publish(message)
+            pots.header.stamp = stamp
+            pots.vector.x, pots.vector.z, pots.vector.y = pot
+            self._pots_publisher.publish(pots)
+            joint.header.stamp = stamp
+            joint.position = array.array('d', position)
+            joint.velocity = array.array('d', velocity)
+            joint.effort = array.array('d', effort)
+            self._joint_publisher.publish(joint)
+        self.samples += len(steps)
+
+    def publish_applied(self, changes: Sequence[Tuple[int, Sequence[float]]]) -> None:
+        """Publish each change of the applied input: (step, (U1, U2, U3))."""
+        for step, values in changes:
+            self._applied_publisher.publish(vector_msg(self.stamp(step), values))
