@@ -76,7 +76,7 @@ class PublishGrid:
         return self.step_of(index)
 
     def due_until(self, target: int, limit: int = 0) -> List[int]:
-        """Return the steps of the samples due up to ``target`` (at most ``limit`` if > 0), not consumed."""
+        """Return the steps of the samples due up to ``target`` (at most ``limit``), unconsumed."""
         steps = []
         while not limit or len(steps) < limit:
             step = self.step_of(self.index + len(steps))
