@@ -243,6 +243,38 @@ def validate(values: Dict[str, object]) -> Built:
     return Built(model, position, limits, names)
 
 
+def _type_name(value) -> str:
+    kind = _kind(value)
+    return {'double array': 'double[]', 'string array': 'string[]'}.get(kind, kind)
+
+
+def markdown_table() -> str:
+    """Return the parameter reference of docs/sim_node.md (kept equal by a test)."""
+    lines = ['| name | type | default | range | run time | description |',
+             '|---|---|---|---|---|---|']
+    for entry in parameter_table():
+        descriptor = entry.descriptor
+        span = ''
+        if descriptor.floating_point_range:
+            r = descriptor.floating_point_range[0]
+            span = f'[{r.from_value:g}, {r.to_value:g}]'
+        elif descriptor.integer_range:
+            r = descriptor.integer_range[0]
+            span = f'[{r.from_value}, {r.to_value}]'
+        if descriptor.additional_constraints:
+            span = f'{span} {descriptor.additional_constraints}'.strip()
+        default = entry.default
+        shown = ', '.join(f'{v:g}' if isinstance(v, float) else str(v) for v in default) \
+            if isinstance(default, list) else (
+                f'{default:g}' if isinstance(default, float) else str(default).lower()
+                if isinstance(default, bool) else str(default))
+        changeable = 'read-only' if descriptor.read_only else 'yes'
+        text = descriptor.description.replace('|', '\\|')
+        lines.append(f'| `{entry.name}` | {_type_name(default)} | {shown} | {span} | '
+                     f'{changeable} | {text} |')
+    return '\n'.join(lines)
+
+
 def help_text() -> str:
     """Return the parameter list printed by ``sim_node --help``."""
     lines = ['parameters (--ros-args -p name:=value, or --params-file FILE.yaml keyed /**:):']
