@@ -35,7 +35,7 @@ def modules():
 
 def test_the_core_imports_without_rclpy_or_any_ros_package():
     # a meta-path finder that refuses rclpy and every ROS message package
-    code = '''
+    code = """
 import importlib.abc, sys
 ROS = ('rclpy', 'rcl_interfaces', 'std_msgs', 'sensor_msgs', 'geometry_msgs', 'std_srvs',
        'rosgraph_msgs', 'diagnostic_msgs', 'builtin_interfaces', 'visualization_msgs',
@@ -51,7 +51,7 @@ import transelevator_ros.core as core
 for info in pkgutil.iter_modules(core.__path__):
     __import__(f'transelevator_ros.core.{info.name}')
 print('ok', len(list(pkgutil.iter_modules(core.__path__))))
-'''
+"""
     result = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True,
                             text=True, timeout=120)
     assert result.returncode == 0, result.stderr
