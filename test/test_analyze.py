@@ -428,7 +428,8 @@ def test_the_text_report_states_the_verdict_and_the_papers_numbers(capsys):
     assert '-30.2296 (tau 0.03308 s)' in text
     assert '103.34+167.1i' in text
     assert 'CAN hold its own weight' in text
-    assert 'passes 2.2796 V at 0.0951' in text
+    assert 'paper 2.2796 V; ours ends at 2.3 V (+0.0204 V)' in text
+    assert 'passes it at 0.0951' in text
 
 
 def test_the_voltage_limit_comes_from_the_params_file(tmp_path):

@@ -141,8 +141,9 @@ def stability_section(model: TranselevatorModel, tol: float) -> Dict[str, Any]:
         'velocity_current_per_axis': subsystem_verdicts,
         'near_integrators': near_integrators,
         'explanation': _explain(model, axis_verdicts, subsystem_verdicts, near_integrators),
-        'paper_verdict': 'not guaranteed to be stable (its printed roots 103.34 +- 167.10i '
-                         'have positive real parts)',
+        'paper_verdict': 'not guaranteed to be stable (its printed roots '
+                         + ', '.join(fmt_complex(r, 5) for r in paper.SECTION6_ROOTS
+                                     if r.real > 0.0) + ' have positive real parts)',
         'paper_roots_verdict': stability_verdict(np.diag(paper.SECTION6_ROOTS), tol).verdict,
         'bibo_input_to_position': 'not BIBO stable: each position integrates its velocity, '
                                   'so a constant voltage gives a ramp (bounded only by the '

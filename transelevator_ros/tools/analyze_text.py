@@ -144,10 +144,12 @@ def _gravity_lines(g: Dict[str, Any], step_input: float) -> Lines:
         'CANNOT hold its own weight')
     needs = '' if g['torque_constant_to_hold_at_limit'] is None else (
         f' (holding at the limit needs km >= {g["torque_constant_to_hold_at_limit"]:.4g} N/A)')
+    payload = g['max_payload_at_limit']
+    payload = f'{payload:.4g} kg' if payload >= 0.0 else 'none'
     return [f'     weight {g["weight"]:.6g} N; needs {g["current_to_hold"]:.6g} A = '
             f'{g["voltage_to_hold"]:.6g} V to hold; at the {g["voltage_limit"]:g} V limit the '
             f'motor gives {g["max_force_at_limit"]:.4g} N: {holds}{needs}; payload it holds '
-            f'there: {g["max_payload_at_limit"]:.4g} kg',
+            f'there: {payload}',
             f'     without the lower stop its steady velocity at {step_input:g} V would be '
             f'{g["free_steady_velocity_at_input"]:.4g} m/s, approached with time constant '
             f'{1.0 / g["velocity_damping_rate"]:.4g} s']
@@ -177,10 +179,14 @@ def _fig6(report: Dict[str, Any]) -> Lines:
            "at 0), and when ours passes the paper's:"]
     for k, name in enumerate(AXES):
         row = report['fig6'][name]
+        stop = row['reaches_upper_stop_at']
+        stop = 'never reaches its upper stop' if stop is None else (
+            f'on its upper stop from {_time(stop)}')
+        passes = row['passes_paper_output_at']
+        passes = 'never passes it' if passes is None else f'passes it at {_time(passes)}'
         out.append(f'  Y{k + 1} ({name}): paper {row["paper_final_output"]:g} V; ours ends at '
-                   f'{row["final_output"]:.6g} V ({row["final_minus_paper"]:+.4g} V), on its '
-                   f'upper stop from {_time(row["reaches_upper_stop_at"])}; passes '
-                   f'{row["paper_final_output"]:g} V at {_time(row["passes_paper_output_at"])}')
+                   f'{row["final_output"]:.6g} V ({row["final_minus_paper"]:+.4g} V), '
+                   f'{stop}; {passes}')
     return out
 
 
