@@ -81,8 +81,8 @@ def implied_torque_constant(params: TranselevatorParams,
     With each block ``s (s^2 + a_i s + b_i)``, the s^4 coefficient of the 9th-degree
     polynomial is ``sum_i a_i b_j b_k`` (j, k the other two axes), linear in the block's
     ``b = km kb thmax / (m L qmax)``; solved for it with the other axes as given.  Applied to
-    the paper's printed 1.7440e12 with Table 1's x and y, it gives the lift's km the paper's
-    section 6 used.
+    the paper's printed s^4 coefficient with Table 1's x and y, it gives the lift's km that
+    the paper's section 6 used.
     """
     polys = [axis_characteristic_polynomial(ax, params.moved_mass(k))
              for k, ax in enumerate(params.axes)]
@@ -128,9 +128,9 @@ def paper_forensics(params: TranselevatorParams, output_map: str, tol: float
     section: Dict[str, Any] = {
         'implied_z_torque_constant': km_implied,
         'implied_z_torque_constant_rounded': rounded,
-        'method': 'the printed s^4 coefficient 1.7440e12 solved for the lift block (x, y '
-                  'from the parameter file); then det(sI - A) with that km2 rounded to one '
-                  'significant digit, beside the printed coefficients',
+        'method': f'the printed s^4 coefficient {paper.SECTION6_POLYNOMIAL[5]:.5g} solved for '
+                  'the lift block (x, y from the parameter file); then det(sI - A) with that '
+                  'km2 rounded to one significant digit, beside the printed coefficients',
     }
     try:
         rounded_params = params.with_flat({'z.torque_constant': rounded})
