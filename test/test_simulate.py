@@ -82,8 +82,7 @@ def test_an_input_file_holds_each_row_until_the_next_rows_time(tmp_path):
 
 def test_a_params_file_changes_the_model(tmp_path):
     params = tmp_path / 'p.yaml'
-    params.write_text('transelevator_sim:\n  ros__parameters:\n    y:\n      mass: 0.3\n'
-                      '    physics_rate: 500.0\n')
+    params.write_text('transelevator_sim:\n  ros__parameters:\n    y:\n      mass: 0.3\n')
     out_default, out_heavy = tmp_path / 'a.csv', tmp_path / 'b.csv'
     assert run_cli('--duration', '0.05', '--output', str(out_default)).returncode == 0
     result = run_cli('--duration', '0.05', '--params', str(params), '--output', str(out_heavy))
@@ -92,6 +91,28 @@ def test_a_params_file_changes_the_model(tmp_path):
     _, heavy = read_table(out_heavy)
     assert heavy[-1, 11] < light[-1, 11]   # fork velocity X8: heavier fork is slower
     np.testing.assert_array_equal(heavy[:, 4:7], light[:, 4:7])   # x unchanged
+
+
+def test_the_params_files_rate_and_sensor_settings_apply_unless_given_on_the_command_line(
+        tmp_path):
+    params = tmp_path / 'p.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    physics_rate: 500.0\n'
+                      '    voltage_limit: [5.0, 24.0, 24.0]\n    sensor_noise_std: 0.01\n'
+                      '    seed: 3\n')
+    out, out_dt = tmp_path / 'a.csv', tmp_path / 'b.csv'
+    assert run_cli('--duration', '0.05', '--params', str(params), '--output',
+                   str(out)).returncode == 0
+    assert run_cli('--duration', '0.05', '--params', str(params), '--dt', '0.001',
+                   '--voltage-limit', '24', '24', '24', '--noise-std', '0', '--output',
+                   str(out_dt)).returncode == 0
+    _, from_file = read_table(out)
+    _, from_options = read_table(out_dt)
+    assert from_file.shape[0] == 26 and from_options.shape[0] == 51   # dt 2 ms, then 1 ms
+    assert np.all(from_file[:, 1] == 5.0) and np.all(from_options[:, 1] == 14.0)  # clamped
+    ideal = from_file[:, 4] * 2.36 / 0.45
+    assert 0.003 < np.std(from_file[:, 13] - ideal) < 0.02   # the file's noise
+    np.testing.assert_allclose(from_options[:, 13], from_options[:, 4] * 2.36 / 0.45,
+                               rtol=1e-12, atol=1e-15)
 
 
 BAD_INPUTS = {

@@ -94,7 +94,7 @@ RCL_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
 def source_root() -> Optional[Path]:
     """Return the source tree this module runs from, if it is one (package.xml beside it)."""
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]
     return root if (root / 'package.xml').is_file() else None
 
 
