@@ -443,7 +443,13 @@ def usage() -> str:
 def main(args=None) -> int:
     """Run sim_node until SIGINT/SIGTERM (status 0); status 1 if it cannot start, 2 bad usage."""
     argv = sys.argv if args is None else args
-    own = non_ros_arguments(args, sys.argv)
+    try:
+        own = non_ros_arguments(args, sys.argv)
+    except Exception as exc:  # noqa: B902  rcl rejects a malformed --params-file here already,
+        # as an RCLInvalidROSArgsError that rclpy exports under no public name
+        detail = ' '.join(str(exc).split())
+        print(f'[FATAL] [{SIM_NODE_NAME}]: cannot start: {detail}', file=sys.stderr)
+        return 1
     if any(a in ('-h', '--help') for a in own):
         print(usage())
         return 0
