@@ -37,11 +37,11 @@ DT = 1e-3
 # Table 1, written out again for the independent reference: Rm, Rc, L, km, kb, m, thmax, qmax
 TABLE1 = {
     'x': (22.8, 1.0, 42.5e-3, 10.0, 27.50, 2.9020, 12.56, 0.45),
-    'z': (125.5, 1.0, 96.1e-3, 1e-3, 0.014, 0.5480, 42.4115, 0.29),
+    'z': (125.5, 1.0, 96.1e-3, 1e3, 0.014, 0.5480, 42.4115, 0.29),
     'y': (17.0, 1.0, 29.9e-3, 1.0, 0.26, 0.150, 10.9956, 0.23),
 }
 G = 9.81
-STRONG_LIFT_KM = 20.0  # a lift motor able to raise its load: exercises gravity in the ZOH
+STRONG_LIFT_KM = 20.0  # a 20 N/A lift motor: slower than Table 1's, gravity matters more
 
 
 def reference_axis(constants, gravity, q0, schedule, t_end, dt=DT):
@@ -157,13 +157,13 @@ def run_both(q0, schedules, t_end, z_km=None):
 
 
 FREE_RUNS = {
-    'x and y driven both ways, lift raised by a strong motor': (
+    'x and y driven both ways, lift raised by a 20 N/A motor': (
         (0.2, 0.15, 0.1),
         ([(0.0, 6.0), (0.3, -9.0), (0.7, 2.0)], [(0.0, 35.0), (0.6, 34.0)],
          [(0.0, 1.0), (0.25, -1.5)]),
         1.0, STRONG_LIFT_KM),
-    'Table 1, lift in free fall for 0.1 s from mid height': (
-        (0.3, 0.2, 0.15), ([(0.0, -3.0)], [(0.0, 10.0)], [(0.0, 0.3)]), 0.1, None),
+    'Table 1, lift sinking at 0 V for 0.1 s from mid height, braked by back-EMF': (
+        (0.3, 0.2, 0.15), ([(0.0, -3.0)], [(0.0, 0.0)], [(0.0, 0.3)]), 0.1, None),
 }
 
 
@@ -180,12 +180,12 @@ def test_positions_match_the_reference_within_1e9_m_on_runs_without_stops(
 
 
 STOP_RUNS = {
-    'x hits qmax, is held, leaves; y hits both ends; lift falls onto its floor': (
+    'x hits qmax, is held, leaves; y hits both ends; lift sinks onto its floor': (
         (0.44, 0.05, 0.2),
         ([(0.0, 14.0), (0.9, -14.0)], [(0.0, 0.0)],
          [(0.0, 4.0), (0.3, -4.0), (1.2, 4.0)]),
         1.6, None),
-    'strong lift rises to its ceiling, is held, then drops back to the floor': (
+    'a 20 N/A lift rises to its ceiling, is held, then drops back to the floor': (
         (0.003, 0.2, 0.02),
         ([(0.0, -5.0), (0.8, 3.0)], [(0.0, 400.0), (0.5, 0.0)],
          [(0.0, -2.0), (0.4, 0.5)]),
@@ -219,7 +219,7 @@ def test_a_stop_inside_a_step_is_located_inside_that_step():
     assert after[6] == 0.23 and after[7] == 0.0
     # the current evolved 60 % of the step with no back emf, as the closed form says
     rm, rc, inductance = 17.0, 1.0, 29.9e-3
-    z_hit = discrete._axis_event_step(2, x[6], x[7], x[8], 4.0, 0.4 * DT)
+    z_hit = discrete.axis_event_step(2, x[6], x[7], x[8], 4.0, 0.4 * DT)
     i_ss = 4.0 / (rm + rc)
     expected = i_ss + (z_hit[2] - i_ss) * math.exp(-(rm + rc) / inductance * 0.6 * DT)
     assert after[8] == pytest.approx(expected, rel=1e-6)
@@ -265,22 +265,28 @@ def test_a_held_axis_draws_u_over_r(axis, voltage, bound):
     assert discrete.modes(states[-1])[axis] == (HELD_UPPER if bound == 'upper' else HELD_LOWER)
 
 
-def test_the_lift_rests_on_its_lower_stop_under_table_1():
+def test_under_table_1_the_lift_rises_to_its_upper_stop_and_at_0_v_sinks_onto_its_floor():
     model = TranselevatorModel()
     discrete = DiscreteModel(model, DT)
     states = discrete.simulate(model.initial_state((0.0, 0.0, 0.0)),
                                np.tile([14.0, 10.0, 4.0], (3000, 1)))
-    assert np.all(states[:, 3] == 0.0) and np.all(states[:, 4] == 0.0)
+    k_top = int(np.argmax(states[:, 3] == 0.29))
+    assert 0.05 < k_top * DT < 0.12   # under 10 V the lift reaches zmax in about 0.1 s
+    assert np.all(states[k_top:, 3] == 0.29) and np.all(states[k_top:, 4] == 0.0)
     assert states[-1, 5] == pytest.approx(10.0 / 126.5, rel=1e-9)
-    assert 1e-3 * states[-1, 5] < 0.548 * 9.81   # motor force far below the weight
-    assert discrete.modes(states[-1])[1] == HELD_LOWER
-    # dropped from mid height, it falls onto the stop and stays
+    assert 1e3 * states[-1, 5] > 0.548 * 9.81   # motor force far above the weight
+    assert discrete.modes(states[-1])[1] == HELD_UPPER
+    # at 0 V from mid height it sinks at the speed where back-EMF current balances gravity
     states = discrete.simulate(model.initial_state((0.0, 0.2, 0.0)),
-                               np.tile([0.0, 10.0, 0.0], (1000, 1)))
-    fall_time = math.sqrt(2 * 0.2 / 9.81)
+                               np.tile([0.0, 0.0, 0.0], (1000, 1)))
+    sink_speed = 126.5 * 0.548 * 9.81 * 0.29 / (1e3 * 0.014 * 42.4115)
+    assert sink_speed == pytest.approx(0.33, abs=0.005)
+    assert states[500, 4] == pytest.approx(-sink_speed, rel=1e-5)   # slow pole -30 1/s
     k_floor = int(np.argmax(states[:, 3] == 0.0))
-    assert k_floor * DT == pytest.approx(fall_time, abs=2e-3)
+    lag = 1.0 / 30.23   # starting from rest it trails the terminal speed by the slow pole
+    assert k_floor * DT == pytest.approx(0.2 / sink_speed + lag, abs=0.005)
     assert np.all(states[k_floor:, 3] == 0.0) and np.all(states[k_floor:, 4] == 0.0)
+    assert discrete.modes(states[-1])[1] == HELD_LOWER
 
 
 def test_an_axis_leaves_its_stop_as_soon_as_the_net_force_points_inward():
@@ -393,3 +399,17 @@ def test_bad_states_inputs_and_steps_raise_model_errors(call, message):
     model = TranselevatorModel()
     with pytest.raises(ModelError, match=message):
         call(DiscreteModel(model, DT), model)
+
+
+def test_a_step_ending_exactly_on_a_bound_stops_there_and_loses_its_outward_speed():
+    # the travel moves 6e-17 m in this step, pushed out by 1 nV: the position rounds onto
+    # xmax, not past it.  That is reaching the stop: the state is held there, so its velocity
+    # must be zero (it used to keep 7e-14 m/s, as only q > xmax counted as an impact)
+    model = TranselevatorModel()
+    discrete = DiscreteModel(model, DT)
+    x = model.initial_state((np.nextafter(0.45, 0.0), 0.0, 0.1))
+    x[1] = 4e-14
+    after = discrete.step(x, [1e-9, 0.0, 0.0])
+    assert after[0] == 0.45
+    assert discrete.modes(after)[0] == HELD_UPPER
+    assert after[1] == 0.0

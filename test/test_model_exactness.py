@@ -1,0 +1,197 @@
+# Copyright 2026 The transelevator_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The fast stepping against the reference path it replaced, an extended-precision loop and expm.
+
+``legacy_discrete`` is the stepping as it was before issue 17 (powers of the 13x13 step map
+per run of constant input, ``brentq`` on ``expm`` for stop times).
+"""
+
+import math
+
+from legacy_discrete import DiscreteModel as LegacyModel
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from transelevator_ros.core.axis_runs import BlockRecursion
+from transelevator_ros.core.discrete import DiscreteModel
+from transelevator_ros.core.model import FREE, HELD_LOWER, TranselevatorModel
+from transelevator_ros.core.params import TranselevatorParams
+from transelevator_ros.core.stop_events import find_root, FreeMotion
+
+DT = 1e-3
+STEPS = 20000
+SCALE = np.array([14.0, 10.0, 4.0])
+
+
+def patterns(seed=0):
+    """The four input patterns of the benchmark, 20 s each."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(STEPS) * DT
+    reversed_every_2_s = np.where((np.arange(STEPS) // 2000) % 2 == 0, 1.0, -1.0)
+    return {
+        'paper experiment 14 10 4 V': np.tile(SCALE, (STEPS, 1)),
+        'reversed every 2 s': np.tile(SCALE, (STEPS, 1)) * reversed_every_2_s[:, None],
+        'random every 50 ms': np.repeat(rng.uniform(-1, 1, (STEPS // 50, 3)), 50, axis=0) * SCALE,
+        'changing every step': (np.sin(2 * np.pi * t / 4.0)[:, None]
+                                + 0.2 * rng.uniform(-1, 1, (STEPS, 3))) * SCALE,
+    }
+
+
+@pytest.mark.parametrize('name', list(patterns()))
+def test_every_input_pattern_gives_the_states_of_the_reference_path(name):
+    model = TranselevatorModel()
+    inputs = patterns()[name]
+    x0 = model.initial_state((0.1, 0.0, 0.05))
+    fast = DiscreteModel(model, DT)
+    states = fast.simulate(x0, inputs)
+    reference = LegacyModel(model, DT).simulate(x0, inputs)
+    assert fast.event_steps > 0, 'every pattern meets the stops'
+    error = np.abs(states - reference)
+    assert error[:, 0::3].max() < 1e-12   # m
+    assert error[:, 1::3].max() < 1e-12   # m/s
+    # an impact changes the slope of the current by c|v| (c = kb thmax / (L qmax)): the
+    # 1e-14 m by which the rounding of the two paths differs before it moves it by 3e-14 s,
+    # and the current after it by up to ~4e-12 A
+    assert error[:, 2::3].max() < 1e-11   # A
+
+
+@pytest.mark.parametrize('chunk', [1, 7, 256, 8192], ids=lambda c: f'chunk {c}')
+def test_the_window_length_does_not_change_the_states(chunk):
+    model = TranselevatorModel()
+    inputs = patterns(1)['random every 50 ms'][:6000]
+    x0 = model.initial_state((0.2, 0.1, 0.1))
+    states = DiscreteModel(model, DT, chunk=chunk).simulate(x0, inputs)
+    np.testing.assert_allclose(states, DiscreteModel(model, DT).simulate(x0, inputs),
+                               rtol=0, atol=1e-13)
+
+
+def test_block_recursions_match_an_extended_precision_loop_of_the_same_step_map():
+    # mid travel of a 4 m machine with Table 1's gearing (thmax/qmax): the recursion alone
+    base = TranselevatorParams()
+    params = base.with_flat({
+        **{f'{a}.travel': 4.0 for a in 'xzy'},
+        **{f'{a}.pot_max_angle': ax.transmission * 4.0 for a, ax in zip('xzy', base.axes)}})
+    model = TranselevatorModel(params)
+    discrete = DiscreteModel(model, DT)
+    rng = np.random.default_rng(5)
+    inputs = rng.uniform(-2.0, 2.0, (STEPS, 3))
+    inputs[:, 1] += model.balance_currents[1] * params.z.resistance   # the lift hovers
+    x0 = model.initial_state((2.0, 2.0, 2.0))
+    states = discrete.simulate(x0, inputs)
+    assert discrete.event_steps == 0
+    phi = discrete.Phi.astype(np.longdouble)
+    z = np.concatenate((x0, inputs[0], [1.0])).astype(np.longdouble)
+    loop = np.empty((STEPS + 1, 9), dtype=np.longdouble)
+    loop[0] = x0
+    for k in range(STEPS):
+        z[9:12] = inputs[k]
+        z[:9] = phi[:9] @ z
+        loop[k + 1] = z[:9]
+    scale = np.abs(loop).max(axis=0).astype(float)
+    error = np.abs(states - loop).astype(float).max(axis=0)
+    assert np.all(error <= 1e-14 * np.maximum(scale, 1.0)), error
+
+
+def test_a_block_recursion_of_any_length_equals_the_step_by_step_recursion():
+    step_map = DiscreteModel(TranselevatorModel(), DT).axis_step_map(2, FREE)
+    recursion = BlockRecursion(step_map)
+    rng = np.random.default_rng(2)
+    for steps in (1, 31, 32, 33, 512, 513, 9000):
+        inputs = rng.uniform(-4.0, 4.0, steps)
+        x = np.array([0.1, 0.05, -0.02])
+        expected = np.empty((steps, 3))
+        for k in range(steps):
+            x = step_map[:3] @ np.array([x[0], x[1], x[2], inputs[k], 1.0])
+            expected[k] = x
+        got = recursion.states(np.array([0.1, 0.05, -0.02]), inputs)
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize('axis', [0, 1, 2], ids=['x', 'z', 'y'])
+def test_the_closed_form_motion_equals_expm_over_any_part_of_a_step(axis):
+    model = TranselevatorModel()
+    matrix = model.augmented_axis_matrix(axis, FREE)
+    motion = FreeMotion(matrix, DT, model.params.axes[axis].travel)
+    assert motion.closed_form, 'Table 1 has well separated real poles on every axis'
+    rng = np.random.default_rng(axis)
+    for t in np.concatenate((rng.uniform(0, DT, 20), [DT, 1e-12, 0.0])):
+        z0 = np.array([0.1, rng.normal(), rng.normal(), rng.uniform(-24, 24), 1.0])
+        exact = expm(matrix * t) @ z0
+        np.testing.assert_allclose(motion.state(*z0[:4], t), exact[:3], rtol=1e-12,
+                                   atol=1e-14)
+
+
+def test_the_closed_form_is_refused_where_it_would_lose_digits_and_expm_is_used():
+    # R/L = 2, km/m = 1, kb thmax/(L qmax) = 1: the two poles of (v, i) coincide at -1
+    params = TranselevatorParams().with_flat({
+        'y.inductance': 1.0, 'y.motor_resistance': 2.0, 'y.circuit_resistance': 0.0,
+        'y.torque_constant': 1.0, 'y.back_emf_constant': 1.0, 'y.mass': 1.0,
+        'y.pot_max_angle': 1.0, 'y.travel': 1.0})
+    model = TranselevatorModel(params)
+    matrix = model.augmented_axis_matrix(2, FREE)
+    motion = FreeMotion(matrix, DT, 1.0)
+    assert motion.lambdas[0] == motion.lambdas[1] == -1.0
+    assert not motion.closed_form
+    z0 = np.array([0.5, 0.01, 0.2, 3.0, 1.0])
+    np.testing.assert_array_equal(motion.state(*z0[:4], 0.3 * DT),
+                                  (expm(matrix * 0.3 * DT) @ z0)[:3])
+
+
+def test_stop_times_are_located_to_1e_15_s():
+    # q(t) = 0.2 - 0.3 t + 40 t^2 reaches 0.1999 at a known time inside [0, 1 ms]
+    def gap(t):
+        q = 0.2 - 0.3 * t + 40.0 * t * t
+        return q - 0.1999, -0.3 + 80.0 * t, (q,)
+
+    root = (0.3 - math.sqrt(0.09 - 4 * 40.0 * 1e-4)) / 80.0
+    t, _ = find_root(gap, 1e-3, gap(0.0)[0], gap(1e-3)[0])
+    assert abs(t - root) < 1e-15
+    # a double root only touches: bisection still closes the bracket
+    t, _ = find_root(lambda t: ((t - 4e-4) ** 3, 3 * (t - 4e-4) ** 2, ()), 1e-3,
+                     (-4e-4) ** 3, (6e-4) ** 3)
+    assert abs(t - 4e-4) < 1e-9
+
+
+def test_event_steps_through_the_closed_form_equal_those_through_expm():
+    model = TranselevatorModel()
+    fast = DiscreteModel(model, DT)
+    slow = DiscreteModel(model, DT)
+    for runner in slow._runners:
+        runner.stops.motion._closed_form = False   # force expm
+    inputs = patterns(3)['changing every step'][:8000]
+    x0 = model.initial_state((0.1, 0.0, 0.05))
+    a, b = fast.simulate(x0, inputs), slow.simulate(x0, inputs)
+    assert fast.event_steps == slow.event_steps > 10
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+
+
+def test_a_held_axis_follows_its_first_order_current_under_per_step_inputs():
+    model = TranselevatorModel()
+    discrete = DiscreteModel(model, DT)
+    rng = np.random.default_rng(4)
+    inputs = np.zeros((500, 3))
+    inputs[:, 0] = rng.uniform(-14.0, -1.0, 500)   # pushes x against its lower stop
+    states = discrete.simulate(model.initial_state((0.0, 0.0, 0.0)), inputs)
+    assert np.all(states[:, 0] == 0.0) and np.all(states[:, 1] == 0.0)
+    assert all(discrete.modes(s)[0] == HELD_LOWER for s in states[1:])
+    ax = model.params.x
+    rate = ax.resistance / ax.inductance
+    i = 0.0
+    for k in range(500):   # i' = -(R/L) i + U/L, exact over each step
+        held = inputs[k, 0] / ax.resistance
+        i = held + (i - held) * math.exp(-rate * DT)
+        assert states[k + 1, 2] == pytest.approx(i, rel=1e-12, abs=1e-15)

@@ -1,0 +1,309 @@
+# Copyright 2026 The transelevator_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+r"""
+Events at the end stops inside one step: exact sub-step motion, stop times and releases.
+
+Pure Python and numpy (no rclpy, no ``scipy.optimize``).  One axis between events is linear
+(eqs. 40-48 with U held); with ``a = km/m``, ``c = kb thmax/(L qmax)``, ``r = R/L``,
+``b = 1/L`` its velocity and current ``(v, i)`` obey ``d' = K d`` around the equilibrium
+``i* = g_axis/a``, ``v* = (b U - r i*)/c`` with ``K = [[0, a], [-c, -r]]``, whose eigenvalues
+``lambda^2 + r lambda + a c = 0`` are real or a complex pair.  So, with ``E = exp(lambda t)``
+and ``F = expm1(lambda t)/lambda``:
+
+.. math::
+
+    v(t) = v^* + \alpha_1 E_1 + \alpha_2 E_2, \qquad
+    i(t) = i^* + \frac{\lambda_1}{a} \alpha_1 E_1 + \frac{\lambda_2}{a} \alpha_2 E_2, \qquad
+    q(t) = q_0 + v^* t + \alpha_1 F_1 + \alpha_2 F_2
+
+(:class:`FreeMotion`).  It is used only where it agrees with ``expm`` of the augmented matrix
+(every entry within 1e-13 of the natural size of its state: travel, terminal speed and held
+current under 24 V) at durations from 1e-6 dt to dt, checked once per axis at its first
+event; elsewhere (near-repeated eigenvalues, extreme parameters) ``expm`` is used.  Stop times are
+roots of ``q(t) - bound`` found by a safeguarded Newton iteration (|error| < 1e-15 s + 4 eps t).
+"""
+
+import cmath
+import math
+from typing import Callable, Optional, Tuple
+
+import numpy as np
+from scipy.linalg import expm
+
+from .model import FREE, HELD_LOWER, HELD_UPPER
+
+POSITION_TOLERANCE = 1e-12
+"""m: an end of step this close outside a bound is clamped to it rather than event-located."""
+
+MAX_EVENTS_PER_STEP = 16
+"""Bound on stop/release events handled inside one step of one axis (guards zero-time loops)."""
+
+CLOSED_FORM_TOLERANCE = 1e-13
+"""Largest difference of the closed form from ``expm``, relative to the natural sizes."""
+
+REFERENCE_VOLTAGE = 24.0
+"""V: the voltage whose terminal speed and held current set the natural sizes of v and i."""
+
+CHECK_FRACTIONS = (1.0, 0.5, 0.125, 1.0 / 64.0, 1e-3, 1e-6)
+"""Durations (fractions of dt) at which the closed form is checked against ``expm``."""
+
+TIME_TOLERANCE = 1e-15
+"""s: absolute part of the accuracy of a located stop time (plus 4 eps times the time)."""
+
+EPS = float(np.finfo(float).eps)
+
+
+def _expm1_complex(z: complex) -> complex:
+    """Return exp(z) - 1 without cancellation for small |z|."""
+    x, y = z.real, z.imag
+    if y == 0.0:
+        return complex(math.expm1(x), 0.0)
+    half = math.sin(0.5 * y)
+    return complex(math.expm1(x) * math.cos(y) - 2.0 * half * half, math.exp(x) * math.sin(y))
+
+
+class FreeMotion:
+    """
+    Exact motion of one free axis over a duration up to one step, for the event solver.
+
+    :param matrix: the continuous 5x5 free matrix on ``[q, v, i, U, 1]``
+        (:meth:`~transelevator_ros.core.model.TranselevatorModel.augmented_axis_matrix`)
+    :param dt: the step (s): the closed form is checked on durations up to it
+    :param travel: qmax (m), the natural size of the position
+    """
+
+    def __init__(self, matrix: np.ndarray, dt: float, travel: float):
+        self.matrix = np.array(matrix, dtype=float)
+        self.travel = float(travel)
+        self.a = float(matrix[1, 2])
+        self.c = -float(matrix[2, 1])
+        self.r = -float(matrix[2, 2])
+        self.b = float(matrix[2, 3])
+        self.g = -float(matrix[1, 4])
+        self.dt = float(dt)
+        root = cmath.sqrt(self.r * self.r - 4.0 * self.a * self.c)
+        big = -0.5 * (self.r + root)   # the root of larger modulus, without cancellation
+        small = self.a * self.c / big if big != 0 else 0j
+        self.lambdas = (small, big)
+        self._closed_form: Optional[bool] = None
+
+    @property
+    def closed_form(self) -> bool:
+        """Tell whether the closed form is used (True) or ``expm`` (checked on first use)."""
+        if self._closed_form is None:
+            self._closed_form = self._agrees_with_expm(self.dt)
+        return self._closed_form
+
+    def _closed(self, q, v, i, u, one, t):
+        a, (l1, l2) = self.a, self.lambdas
+        i_eq = one * self.g / a
+        v_eq = (self.b * u - self.r * i_eq) / self.c
+        dv, di = v - v_eq, i - i_eq
+        alpha1 = (l2 * dv - a * di) / (l2 - l1)
+        alpha2 = (a * di - l1 * dv) / (l2 - l1)
+        e1, e2 = cmath.exp(l1 * t), cmath.exp(l2 * t)
+        f1, f2 = _expm1_complex(l1 * t) / l1, _expm1_complex(l2 * t) / l2
+        return (q + v_eq * t + (alpha1 * f1 + alpha2 * f2).real,
+                v_eq + (alpha1 * e1 + alpha2 * e2).real,
+                i_eq + ((l1 * alpha1 * e1 + l2 * alpha2 * e2) / a).real)
+
+    def _agrees_with_expm(self, dt: float) -> bool:
+        l1, l2 = self.lambdas
+        if l1 == 0 or l2 == 0 or not abs(l2 - l1) > 1e-6 * abs(l2):
+            return False
+        # natural sizes of q, v, i, U, 1: travel, and the terminal speed and held current
+        # under REFERENCE_VOLTAGE; errors are compared with the size of the row's state
+        scale = np.array([self.travel, REFERENCE_VOLTAGE * self.b / self.c,
+                          REFERENCE_VOLTAGE * self.b / self.r, REFERENCE_VOLTAGE, 1.0])
+        for fraction in CHECK_FRACTIONS:
+            t = dt * fraction
+            exact = expm(self.matrix * t)[:3]
+            try:
+                closed = np.array([self._closed(*unit, t) for unit in np.eye(5)]).T
+            except (OverflowError, ZeroDivisionError, ValueError):
+                return False
+            error = np.abs(closed - exact) * scale[None, :] / scale[:3, None]
+            if not np.all(error <= CLOSED_FORM_TOLERANCE):
+                return False
+        return True
+
+    def state(self, q: float, v: float, i: float, u: float, t: float
+              ) -> Tuple[float, float, float]:
+        """Return (q, v, i) after ``t`` s (0 <= t <= dt) of free motion under ``u``."""
+        if self.closed_form:
+            return self._closed(q, v, i, u, 1.0, t)
+        z = expm(self.matrix * t) @ np.array([q, v, i, u, 1.0])
+        return float(z[0]), float(z[1]), float(z[2])
+
+    def stop_time(self, q: float, v: float, i: float, u: float, bound: float,
+                  duration: float, end_q: float) -> Tuple[float, Tuple[float, float, float]]:
+        """
+        Return the time in [0, duration] at which q reaches ``bound``, and the state there.
+
+        ``q`` is on the inner side of ``bound`` (or on it); ``end_q``, the position after
+        ``duration``, on its outer side.
+        """
+        def gap(t):
+            state = self.state(q, v, i, u, t)
+            return state[0] - bound, state[1], state
+
+        return find_root(gap, duration, q - bound, end_q - bound)
+
+
+def find_root(gap: Callable[[float], Tuple[float, float, tuple]], t_end: float,
+              f_start: float, f_end: float) -> Tuple[float, tuple]:
+    """
+    Root of ``f`` in [0, t_end] by Newton's method kept inside a shrinking bracket.
+
+    A Newton step that leaves the bracket, or does not at least halve the previous step, is
+    replaced by bisection (as ``rtsafe``), so the iteration always converges.
+
+    :param gap: ``t -> (f(t), f'(t), state at t)``
+    :param t_end: end of the bracket (s)
+    :param f_start: f(0)
+    :param f_end: f(t_end), of the other sign than ``f_start`` (or zero)
+    :returns: (t, state at t), |t - root| < TIME_TOLERANCE + 4 eps t
+    """
+    if f_start == 0.0:
+        return 0.0, gap(0.0)[2]
+    lo, hi, f_lo = 0.0, t_end, f_start
+    t = t_end * f_start / (f_start - f_end) if f_end != f_start else 0.5 * t_end
+    previous = math.inf
+    for _ in range(400):
+        if not lo < t < hi:
+            t = 0.5 * (lo + hi)
+        value, rate, state = gap(t)
+        if value == 0.0:
+            return t, state
+        if (value < 0.0) == (f_lo < 0.0):
+            lo, f_lo = t, value
+        else:
+            hi = t
+        tolerance = TIME_TOLERANCE + 4.0 * EPS * t
+        step = value / rate if rate != 0.0 else math.inf
+        if abs(step) < tolerance:
+            newton = t - step
+            return (newton, gap(newton)[2]) if lo <= newton <= hi else (t, state)
+        if hi - lo < tolerance:
+            return t, state
+        if lo < t - step < hi and abs(step) < 0.5 * previous:
+            previous = abs(step)
+            t -= step
+        else:
+            previous = 0.5 * (hi - lo)
+            t = lo + previous
+    return t, state
+
+
+class AxisStops:
+    """
+    One axis at its end stops: its mode, and one step (or part) of it through any events.
+
+    End stops (0 <= q <= qmax, inelastic): an axis whose position is at a bound is held there
+    with zero velocity while its net force ``km*i - m*g_axis`` points outward (or is zero); its
+    current keeps its own dynamics (``i' = -(R/L) i + U/L``, no back emf since v = 0).  It
+    leaves the bound as soon as the net force points inward.
+
+    :param lower: lower bound (m); :param upper: upper bound (m)
+    :param balance: the current whose force balances gravity (A)
+    :param rate: R/L (1/s); :param resistance: R (ohm)
+    :param free_step: the exact 5x5 free step map over dt
+    :param motion: the free motion over parts of a step
+    :param dt: the step (s)
+    """
+
+    def __init__(self, lower: float, upper: float, balance: float, rate: float,
+                 resistance: float, free_step: np.ndarray, motion: FreeMotion, dt: float):
+        self.lower, self.upper, self.balance = float(lower), float(upper), float(balance)
+        self.rate, self.resistance = float(rate), float(resistance)
+        self.free_step = free_step
+        self.motion = motion
+        self.dt = float(dt)
+
+    def mode(self, q: float, v: float, i: float) -> Tuple[int, float, float]:
+        """Mode of the axis from its state; returns (mode, q, v) with q, v put on the stop."""
+        if q <= self.lower:
+            q = self.lower
+            if v <= 0.0:
+                v = 0.0
+                if i <= self.balance:
+                    return HELD_LOWER, q, v
+        elif q >= self.upper:
+            q = self.upper
+            if v >= 0.0:
+                v = 0.0
+                if i >= self.balance:
+                    return HELD_UPPER, q, v
+        return FREE, q, v
+
+    def _held(self, mode: int, i: float, u: float, remaining: float
+              ) -> Tuple[float, Optional[float]]:
+        """Return the held current after ``remaining`` s and None, or at its release and when."""
+        # held: i(t) = i_ss + (i0 - i_ss) exp(-rate t); release when it crosses balance
+        held_current = u / self.resistance
+        balance = self.balance
+        leaves = (held_current > balance) if mode == HELD_LOWER else (held_current < balance)
+        t_release = math.inf
+        if leaves:
+            t_release = 0.0 if i == balance else (
+                -math.log((balance - held_current) / (i - held_current)) / self.rate)
+        if t_release >= remaining:
+            return held_current + (i - held_current) * math.exp(-self.rate * remaining), None
+        return balance, t_release
+
+    def step(self, q: float, v: float, i: float, u: float,
+             duration: float) -> Tuple[float, float, float]:
+        """Advance the axis exactly over ``duration`` (<= dt), locating stops and releases."""
+        remaining = duration
+        released = False
+        for _ in range(MAX_EVENTS_PER_STEP):
+            if remaining <= 0.0:
+                break
+            mode = FREE
+            if not released:
+                mode, q, v = self.mode(q, v, i)
+            if mode != FREE:
+                i, t_release = self._held(mode, i, u, remaining)
+                if t_release is None:
+                    remaining = 0.0
+                else:
+                    remaining -= t_release
+                    released = True
+                continue
+            released = False
+            if remaining == self.dt:
+                z1 = self.free_step[:3] @ np.array([q, v, i, u, 1.0])
+                end = (float(z1[0]), float(z1[1]), float(z1[2]))
+            else:
+                end = self.motion.state(q, v, i, u, remaining)
+            if self.lower - POSITION_TOLERANCE <= end[0] <= self.upper + POSITION_TOLERANCE:
+                q, v, i = end
+                if q <= self.lower:   # on or within tolerance past a stop: outward speed lost
+                    q, v = self.lower, max(v, 0.0)
+                elif q >= self.upper:
+                    q, v = self.upper, min(v, 0.0)
+                remaining = 0.0
+                break
+            bound = self.lower if end[0] < self.lower else self.upper
+            tau, hit = self.motion.stop_time(q, v, i, u, bound, remaining, end[0])
+            q, v, i = bound, 0.0, hit[2]  # inelastic stop: velocity lost at the bound
+            remaining -= tau
+        if remaining > 0.0:  # event budget spent: stay on the stop for the rest of the step
+            mode, q, v = self.mode(q, v, i)
+            held_current = u / self.resistance
+            i = held_current + (i - held_current) * math.exp(-self.rate * remaining)
+            if mode == FREE:
+                v = 0.0
+        return q, v, i
