@@ -13,81 +13,64 @@
 # limitations under the License.
 
 """
-Speed of the offline simulation against two baselines measured in the same run.
+Steps/s of the model core per input pattern, against baselines measured in the same run.
 
-``python bench/bench_model.py [--steps 1000000]`` prints steps/s of
-- the package (``DiscreteModel.simulate``: exact ZOH, end stops, runs of constant input as
-  one product of a precomputed stack of step-map powers),
-- a plain per-step numpy loop of the same discrete model (``x = Ad x + Bd u + Fd``, no stops),
-- a per-step ``scipy.integrate.solve_ivp`` loop (RK45 over each step),
-and the CSV writing rate on its own.  Ratios are within this run (the machine is shared).
+``python bench/bench_model.py [--steps 1000000] [--rounds 3]`` prints, for four input
+patterns (the paper's constant 14 10 4 V; reversed every 2 s; random every 50 ms; changing
+every step, a sine plus noise as a 1 kHz controller would send), the steps/s of
+``DiscreteModel.simulate`` (exact ZOH with end stops) and of three baselines on the same
+inputs: a plain per-step numpy loop of ``x = Ad x + Bd u + Fd`` (no stops),
+``scipy.signal.dlsim`` and, when installed, python-control's ``forced_response`` (both
+without stops).  Each round measures everything once, in turn; the table gives the range
+over rounds, and the ratios are taken within a round (the machine is shared).
 """
 
 import argparse
-import io
 import os
 import time
 
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')  # as the package does, before numpy
 
 import numpy as np  # noqa: E402
-from scipy.integrate import solve_ivp  # noqa: E402
+from scipy import signal  # noqa: E402
 
 from transelevator_ros.core.discrete import DiscreteModel  # noqa: E402
 from transelevator_ros.core.model import TranselevatorModel  # noqa: E402
-from transelevator_ros.tools.simulate import Run, write_csv  # noqa: E402
+
+try:  # optional baseline
+    import control  # noqa: E402
+except ImportError:  # pragma: no cover - depends on the environment
+    control = None
 
 DT = 1e-3
+SCALE = np.array([14.0, 10.0, 4.0])
 
 
-def best_rate(function, steps, repeats):
-    """Best steps/s of ``function()`` over ``repeats`` runs."""
-    best = 0.0
-    for _ in range(repeats):
-        start = time.perf_counter()
-        function()
-        best = max(best, steps / (time.perf_counter() - start))
-    return best
-
-
-def paper_like_inputs(steps):
-    """Return the paper's 14 10 4 V, reversed every 2 s so the axes hit and leave stops."""
-    inputs = np.tile([14.0, 10.0, 4.0], (steps, 1))
+def input_patterns(steps, seed=0):
+    """Return the four patterns (name -> (steps, 3) volts)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(steps) * DT
     sign = np.where((np.arange(steps) // 2000) % 2 == 0, 1.0, -1.0)
-    return inputs * sign[:, None]
+    blocks = -(-steps // 50)
+    return {
+        'paper 14 10 4 V constant': np.tile(SCALE, (steps, 1)),
+        'reversed every 2 s': np.tile(SCALE, (steps, 1)) * sign[:, None],
+        'random every 50 ms': np.repeat(rng.uniform(-1, 1, (blocks, 3)), 50, axis=0)[:steps]
+        * SCALE,
+        'changing every step': (np.sin(2 * np.pi * t / 4.0)[:, None]
+                                + 0.2 * rng.uniform(-1, 1, (steps, 3))) * SCALE,
+    }
 
 
-def count_event_steps(model, x0, inputs):
-    """Count the (axis, step) pairs that went through the event solver in a run."""
-    discrete = DiscreteModel(model, DT)
-    calls = []
-    solver = discrete._axis_event_step
-
-    def counted(*args):
-        calls.append(args[0])
-        return solver(*args)
-    discrete._axis_event_step = counted
-    discrete.simulate(x0, inputs)
-    return len(calls)
+def rate(function, steps):
+    """Steps/s of one call of ``function()``."""
+    start = time.perf_counter()
+    function()
+    return steps / (time.perf_counter() - start)
 
 
-def main():
-    """Run the benchmark and print its table."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('--steps', type=int, default=1_000_000)
-    parser.add_argument('--repeats', type=int, default=3)
-    args = parser.parse_args()
-    model = TranselevatorModel()
-    discrete = DiscreteModel(model, DT)
-    x0 = model.initial_state((0.1, 0.0, 0.05))
-    inputs = paper_like_inputs(args.steps)
-    constant = np.tile([14.0, 10.0, 4.0], (args.steps, 1))
-    discrete.simulate(x0, inputs[:5000])   # warm the caches of step-map powers
-
-    package = best_rate(lambda: discrete.simulate(x0, inputs), args.steps, args.repeats)
-    paper = best_rate(lambda: discrete.simulate(x0, constant), args.steps, args.repeats)
-
-    loop_steps = min(args.steps, 200_000)
+def baselines(discrete, x0, inputs, loop_steps, lib_steps):
+    """Return {name: (function, steps)}: the numpy loop, dlsim and forced_response runs."""
     ad, bd, fd = discrete.Ad.copy(), discrete.Bd.copy(), discrete.Fd.copy()
 
     def numpy_loop():
@@ -95,40 +78,66 @@ def main():
         for k in range(loop_steps):
             x = ad @ x + bd @ inputs[k] + fd
         return x
-    loop = best_rate(numpy_loop, loop_steps, args.repeats)
 
-    ivp_steps = min(args.steps, 2_000)
+    # gravity as a 4th input held at 1: x[k+1] = Ad x + [Bd Fd] [u; 1]
+    b_aug = np.column_stack((bd, fd))
+    u_aug = np.column_stack((inputs[:lib_steps], np.ones(lib_steps)))
+    system = (ad, b_aug, np.eye(9), np.zeros((9, 4)), DT)
 
-    def ivp_loop():
-        x = x0.copy()
-        for k in range(ivp_steps):
-            x = solve_ivp(model.dynamics, (k * DT, (k + 1) * DT), x, args=(inputs[k],),
-                          rtol=1e-8, atol=1e-10).y[:, -1]
-        return x
-    ivp = best_rate(ivp_loop, ivp_steps, 1)
+    def dlsim():
+        return signal.dlsim(system, u_aug, x0=x0)
 
-    csv_steps = min(args.steps, 200_000)
-    states = discrete.simulate(x0, inputs[:csv_steps])
-    applied = np.vstack((inputs[:csv_steps], inputs[csv_steps - 1]))
-    result = Run(np.arange(csv_steps + 1) * DT, applied, states, model.output(states))
-    csv_rate = best_rate(lambda: write_csv(result, io.StringIO()), csv_steps + 1, 1)
+    runs = {'numpy loop': (numpy_loop, loop_steps), 'scipy.signal.dlsim': (dlsim, lib_steps)}
+    if control is not None:
+        sys_c = control.ss(ad, b_aug, np.eye(9), np.zeros((9, 4)), DT)
+        times = np.arange(lib_steps) * DT
 
-    print(f'3-axis runs, dt = {DT} s, {args.steps} steps, best of {args.repeats}')
-    print(f'{"method":<52}{"steps/s":>14}{"x numpy loop":>14}')
-    reversed_events, paper_events = (count_event_steps(model, x0, u) for u in (inputs, constant))
-    rows = [
-        (f'package, inputs reversed every 2 s ({reversed_events} event steps)', package),
-        (f'package, paper experiment 14 10 4 V ({paper_events} event steps)', paper),
-        ('plain per-step numpy loop of Ad, Bd, Fd (no stops)', loop),
-        ('per-step solve_ivp loop (RK45, rtol 1e-8)', ivp),
-    ]
-    for name, rate in rows:
-        print(f'{name:<52}{rate:>14,.0f}{rate / loop:>14.1f}')
-    print(f'{"CSV writing (%.17g, 16 columns), rows/s":<52}{csv_rate:>14,.0f}')
-    worst = min(package, paper)
-    print(f'targets: >= 1e6 steps/s -> {"met" if worst >= 1e6 else "MISSED"}; '
-          f'>= 10x numpy loop -> {"met" if worst >= 10 * loop else "MISSED"} '
-          f'(worst case {worst / loop:.1f}x)')
+        def forced():
+            return control.forced_response(sys_c, times, u_aug.T, X0=x0)
+        runs['control.forced_response'] = (forced, lib_steps)
+    return runs
+
+
+def main():
+    """Run the benchmark and print its table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--steps', type=int, default=1_000_000)
+    parser.add_argument('--rounds', type=int, default=3)
+    args = parser.parse_args()
+    model = TranselevatorModel()
+    x0 = model.initial_state((0.1, 0.0, 0.05))
+    patterns = input_patterns(args.steps)
+    loop_steps = min(args.steps, 100_000)
+    lib_steps = min(args.steps, 200_000)
+    results = {}   # (pattern, method) -> list of (steps/s, ratio to numpy loop, to dlsim)
+    events = {}
+    for _ in range(args.rounds):
+        for name, inputs in patterns.items():
+            discrete = DiscreteModel(model, DT)   # its tables are built inside the timing
+            package = rate(lambda: discrete.simulate(x0, inputs), args.steps)
+            events[name] = discrete.event_steps
+            base = {label: rate(function, steps) for label, (function, steps)
+                    in baselines(discrete, x0, inputs, loop_steps, lib_steps).items()}
+            for method, value in [('package', package)] + list(base.items()):
+                results.setdefault((name, method), []).append(
+                    (value, value / base['numpy loop'], value / base['scipy.signal.dlsim']))
+    print(f'3-axis runs, dt = {DT} s, {args.steps} steps per pattern, {args.rounds} rounds '
+          f'(ranges over rounds; ratios within a round)')
+    print(f'{"method":<28}{"steps/s":>24}{"x numpy loop":>16}{"x dlsim":>14}')
+    worst = np.inf
+    for (name, method), values in results.items():
+        if method == 'package':
+            print(f'{name} ({events[name]} event steps)')
+        values = np.array(values)
+        low, high = values.min(axis=0), values.max(axis=0)
+        print(f'  {method:<26}{low[0]:>11,.0f}-{high[0]:<12,.0f}{low[1]:>7.1f}-{high[1]:<8.1f}'
+              f'{low[2]:>6.1f}-{high[2]:<7.1f}')
+        if method == 'package':
+            worst = min(worst, low[1])
+    if control is None:
+        print('(python-control not installed: pip install control for its baseline)')
+    print(f'target >= 10x the numpy loop for every pattern: '
+          f'{"met" if worst >= 10 else "MISSED"} (worst round {worst:.1f}x)')
 
 
 if __name__ == '__main__':

@@ -38,7 +38,7 @@ SCALE = np.array([14.0, 10.0, 4.0])
 
 
 def patterns(seed=0):
-    """The four input patterns of the benchmark, 20 s each."""
+    """Return the four input patterns of the benchmark, 20 s each."""
     rng = np.random.default_rng(seed)
     t = np.arange(STEPS) * DT
     reversed_every_2_s = np.where((np.arange(STEPS) // 2000) % 2 == 0, 1.0, -1.0)
@@ -154,15 +154,14 @@ def test_the_closed_form_is_refused_where_it_would_lose_digits_and_expm_is_used(
 def test_stop_times_are_located_to_1e_15_s():
     # q(t) = 0.2 - 0.3 t + 40 t^2 reaches 0.1999 at a known time inside [0, 1 ms]
     def gap(t):
-        q = 0.2 - 0.3 * t + 40.0 * t * t
-        return q - 0.1999, -0.3 + 80.0 * t, (q,)
+        return 0.2 - 0.3 * t + 40.0 * t * t - 0.1999, -0.3 + 80.0 * t
 
     root = (0.3 - math.sqrt(0.09 - 4 * 40.0 * 1e-4)) / 80.0
-    t, _ = find_root(gap, 1e-3, gap(0.0)[0], gap(1e-3)[0])
+    t = find_root(gap, 1e-3, gap(0.0)[0], gap(1e-3)[0])
     assert abs(t - root) < 1e-15
-    # a double root only touches: bisection still closes the bracket
-    t, _ = find_root(lambda t: ((t - 4e-4) ** 3, 3 * (t - 4e-4) ** 2, ()), 1e-3,
-                     (-4e-4) ** 3, (6e-4) ** 3)
+    # a triple root only touches: bisection still closes the bracket
+    t = find_root(lambda t: ((t - 4e-4) ** 3, 3 * (t - 4e-4) ** 2), 1e-3,
+                  (-4e-4) ** 3, (6e-4) ** 3)
     assert abs(t - 4e-4) < 1e-9
 
 

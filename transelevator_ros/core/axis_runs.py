@@ -29,7 +29,8 @@ products per level), so the results agree with it to rounding.
 the axis's current mode, its first sample where the mode would change (a position on or past
 a bound moving outward, or a held axis whose net force turned inward) is redone exactly by
 :class:`~transelevator_ros.core.stop_events.AxisStops`, and the next window starts there.
-Windows grow while no event occurs and shrink after one, so little is computed in vain.
+Windows double while no event occurs; after one, the next window is twice the distance to
+it (rounded up to whole blocks), so little is computed in vain.
 """
 
 from typing import Callable, Dict, List
@@ -44,9 +45,6 @@ FIRST_BLOCK = 32
 
 NEXT_BLOCK = 16
 """Blocks of the level below per block at every further level."""
-
-MIN_WINDOW = 256
-"""Steps of the first window after an event."""
 
 
 def _powers(matrix: np.ndarray, count: int) -> np.ndarray:
@@ -177,29 +175,32 @@ class AxisRunner:
         :param inputs: (N,) voltages, ``inputs[k]`` held over step k
         """
         steps = inputs.shape[0]
-        x = np.array(x0, dtype=float)
+        stops = self.stops
+        q, v, i = float(x0[0]), float(x0[1]), float(x0[2])
         done = 0
         window = self.window
         while done < steps:
-            mode, x[0], x[1] = self.stops.mode(x[0], x[1], x[2])
+            mode, q, v = stops.mode(q, v, i)
             count = min(window, steps - done)
-            states = self.recursion(mode).states(x, inputs[done:done + count])
+            states = self.recursion(mode).states(np.array((q, v, i)),
+                                                 inputs[done:done + count])
             first = self.first_event(states, mode)
             out[done:done + first] = states[:first]
             if first == count:
-                x = states[-1].copy()
+                q, v, i = states[-1].tolist()
                 done += count
                 window = min(2 * window, self.window)
                 continue
-            before = states[first - 1] if first > 0 else x
-            x = np.array(self.stops.step(float(before[0]), float(before[1]),
-                                         float(before[2]), float(inputs[done + first]),
-                                         self.stops.dt))
+            if first > 0:
+                q, v, i = states[first - 1].tolist()
+            q, v, i = stops.step(q, v, i, float(inputs[done + first]), stops.dt)
             self.event_steps += 1
-            out[done + first] = x
+            out[done + first] = (q, v, i)
             done += first + 1
-            window = max(MIN_WINDOW, min(window, 2 * first + MIN_WINDOW))
-        return x
+            # the next event is likely about as far: a window of twice that, at least 32
+            window = min(self.window, max(FIRST_BLOCK, 2 * FIRST_BLOCK * (first // FIRST_BLOCK
+                                                                          + 1)))
+        return np.array((q, v, i))
 
 
 def run_axes(runners: List[AxisRunner], x0: np.ndarray, inputs: np.ndarray,

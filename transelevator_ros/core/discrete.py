@@ -34,6 +34,9 @@ from .stop_events import AxisStops, FreeMotion, MAX_EVENTS_PER_STEP, POSITION_TO
 
 __all__ = ['DiscreteModel', 'MAX_EVENTS_PER_STEP', 'POSITION_TOLERANCE']
 
+SHORT_RUN = 256
+"""Steps up to which :meth:`DiscreteModel.advance` first tries one product of stacked powers."""
+
 
 class DiscreteModel:
     """
@@ -82,6 +85,7 @@ class DiscreteModel:
         self.dt = float(dt)
         self.chunk = int(chunk)
         self._axis_step_maps: Dict[Tuple[int, int], np.ndarray] = {}
+        self._stacks: Dict[Tuple[int, int, int], np.ndarray] = {}
         self._lower = model.lower_bounds
         self._upper = model.upper_bounds
         self._balance = model.balance_currents
@@ -128,6 +132,40 @@ class DiscreteModel:
             self._axis_step_maps[key] = expm(
                 self.model.augmented_axis_matrix(axis, mode) * self.dt)
         return self._axis_step_maps[key]
+
+    def _power_stack(self, modes: Tuple[int, int, int]) -> np.ndarray:
+        """State rows of Phi_modes^j, j = 1..SHORT_RUN, as a (SHORT_RUN*9, 13) array (cached)."""
+        if modes not in self._stacks:
+            size = N_STATES + N_INPUTS + 1
+            phi = np.eye(size)
+            for k, mode in enumerate(modes):
+                idx = [3 * k, 3 * k + 1, 3 * k + 2, N_STATES + k, N_STATES + N_INPUTS]
+                phi[np.ix_(idx[:3], idx)] = self.axis_step_map(k, mode)[:3]
+            stack = np.empty((SHORT_RUN, size, size))
+            stack[0] = phi
+            for j in range(1, SHORT_RUN):
+                stack[j] = phi @ stack[j - 1]
+            self._stacks[modes] = np.ascontiguousarray(
+                stack[:, :N_STATES, :]).reshape(SHORT_RUN * N_STATES, size)
+        return self._stacks[modes]
+
+    def _short_run(self, x: np.ndarray, u: np.ndarray, n: int, out: np.ndarray) -> bool:
+        """Write ``n`` <= SHORT_RUN steps under constant ``u`` if no axis meets an event."""
+        z = np.empty(N_STATES + N_INPUTS + 1)
+        modes = []
+        for k, runner in enumerate(self._runners):
+            mode, z[3 * k], z[3 * k + 1] = runner.stops.mode(
+                x[3 * k], x[3 * k + 1], x[3 * k + 2])
+            z[3 * k + 2] = x[3 * k + 2]
+            modes.append(mode)
+        z[N_STATES:N_STATES + N_INPUTS] = u
+        z[-1] = 1.0
+        states = (self._power_stack(tuple(modes))[:n * N_STATES] @ z).reshape(n, N_STATES)
+        for k, runner in enumerate(self._runners):
+            if runner.first_event(states[:, 3 * k:3 * k + 3], modes[k]) < n:
+                return False
+        out[:] = states
+        return True
 
     def modes(self, x) -> Tuple[int, int, int]:
         """Mode of each axis (FREE, HELD_LOWER or HELD_UPPER) in state ``x``."""
@@ -191,7 +229,7 @@ class DiscreteModel:
         if n < 0:
             raise ModelError(f'number of steps must be >= 0, got {n}')
         out = np.empty((n, N_STATES))
-        if n:
+        if n and not (n <= SHORT_RUN and self._short_run(x, u, n, out)):
             run_axes(self._runners, x, np.broadcast_to(u, (n, N_INPUTS)), out)
         return out
 

@@ -96,7 +96,8 @@ class FreeMotion:
         root = cmath.sqrt(self.r * self.r - 4.0 * self.a * self.c)
         big = -0.5 * (self.r + root)   # the root of larger modulus, without cancellation
         small = self.a * self.c / big if big != 0 else 0j
-        self.lambdas = (small, big)
+        self._real = small.imag == 0.0 and big.imag == 0.0
+        self.lambdas = (small.real, big.real) if self._real else (small, big)
         self._closed_form: Optional[bool] = None
 
     @property
@@ -106,18 +107,29 @@ class FreeMotion:
             self._closed_form = self._agrees_with_expm(self.dt)
         return self._closed_form
 
-    def _closed(self, q, v, i, u, one, t):
+    def _coefficients(self, v, i, u, one):
+        """Return (v*, i*, alpha1, alpha2) of the motion from (v, i) under ``u``."""
         a, (l1, l2) = self.a, self.lambdas
         i_eq = one * self.g / a
         v_eq = (self.b * u - self.r * i_eq) / self.c
         dv, di = v - v_eq, i - i_eq
-        alpha1 = (l2 * dv - a * di) / (l2 - l1)
-        alpha2 = (a * di - l1 * dv) / (l2 - l1)
-        e1, e2 = cmath.exp(l1 * t), cmath.exp(l2 * t)
-        f1, f2 = _expm1_complex(l1 * t) / l1, _expm1_complex(l2 * t) / l2
-        return (q + v_eq * t + (alpha1 * f1 + alpha2 * f2).real,
-                v_eq + (alpha1 * e1 + alpha2 * e2).real,
-                i_eq + ((l1 * alpha1 * e1 + l2 * alpha2 * e2) / a).real)
+        return (v_eq, i_eq, (l2 * dv - a * di) / (l2 - l1), (a * di - l1 * dv) / (l2 - l1))
+
+    def _at(self, q, coefficients, t):
+        """Return (q, v, i) after ``t`` from ``q`` with :meth:`_coefficients`."""
+        v_eq, i_eq, alpha1, alpha2 = coefficients
+        l1, l2 = self.lambdas
+        if self._real:
+            m1, m2 = math.expm1(l1 * t), math.expm1(l2 * t)
+        else:
+            m1, m2 = _expm1_complex(l1 * t), _expm1_complex(l2 * t)
+        term1, term2 = alpha1 * (1.0 + m1), alpha2 * (1.0 + m2)
+        return (q + v_eq * t + (alpha1 * m1 / l1 + alpha2 * m2 / l2).real,
+                v_eq + (term1 + term2).real,
+                i_eq + ((l1 * term1 + l2 * term2) / self.a).real)
+
+    def _closed(self, q, v, i, u, one, t):
+        return self._at(q, self._coefficients(v, i, u, one), t)
 
     def _agrees_with_expm(self, dt: float) -> bool:
         l1, l2 = self.lambdas
@@ -155,38 +167,48 @@ class FreeMotion:
         ``q`` is on the inner side of ``bound`` (or on it); ``end_q``, the position after
         ``duration``, on its outer side.
         """
+        if self.closed_form:
+            coefficients = self._coefficients(v, i, u, 1.0)
+
+            def state(t):
+                return self._at(q, coefficients, t)
+        else:
+            def state(t):
+                return self.state(q, v, i, u, t)
+
         def gap(t):
-            state = self.state(q, v, i, u, t)
-            return state[0] - bound, state[1], state
+            at = state(t)
+            return at[0] - bound, at[1]
 
-        return find_root(gap, duration, q - bound, end_q - bound)
+        t = find_root(gap, duration, q - bound, end_q - bound)
+        return t, state(t)
 
 
-def find_root(gap: Callable[[float], Tuple[float, float, tuple]], t_end: float,
-              f_start: float, f_end: float) -> Tuple[float, tuple]:
+def find_root(gap: Callable[[float], Tuple[float, float]], t_end: float, f_start: float,
+              f_end: float) -> float:
     """
     Root of ``f`` in [0, t_end] by Newton's method kept inside a shrinking bracket.
 
     A Newton step that leaves the bracket, or does not at least halve the previous step, is
     replaced by bisection (as ``rtsafe``), so the iteration always converges.
 
-    :param gap: ``t -> (f(t), f'(t), state at t)``
+    :param gap: ``t -> (f(t), f'(t))``
     :param t_end: end of the bracket (s)
     :param f_start: f(0)
     :param f_end: f(t_end), of the other sign than ``f_start`` (or zero)
-    :returns: (t, state at t), |t - root| < TIME_TOLERANCE + 4 eps t
+    :returns: t, |t - root| < TIME_TOLERANCE + 4 eps t
     """
     if f_start == 0.0:
-        return 0.0, gap(0.0)[2]
+        return 0.0
     lo, hi, f_lo = 0.0, t_end, f_start
     t = t_end * f_start / (f_start - f_end) if f_end != f_start else 0.5 * t_end
     previous = math.inf
     for _ in range(400):
         if not lo < t < hi:
             t = 0.5 * (lo + hi)
-        value, rate, state = gap(t)
+        value, rate = gap(t)
         if value == 0.0:
-            return t, state
+            return t
         if (value < 0.0) == (f_lo < 0.0):
             lo, f_lo = t, value
         else:
@@ -194,17 +216,16 @@ def find_root(gap: Callable[[float], Tuple[float, float, tuple]], t_end: float,
         tolerance = TIME_TOLERANCE + 4.0 * EPS * t
         step = value / rate if rate != 0.0 else math.inf
         if abs(step) < tolerance:
-            newton = t - step
-            return (newton, gap(newton)[2]) if lo <= newton <= hi else (t, state)
+            return t - step if lo <= t - step <= hi else t
         if hi - lo < tolerance:
-            return t, state
+            return t
         if lo < t - step < hi and abs(step) < 0.5 * previous:
             previous = abs(step)
             t -= step
         else:
             previous = 0.5 * (hi - lo)
             t = lo + previous
-    return t, state
+    return t
 
 
 class AxisStops:
@@ -229,6 +250,7 @@ class AxisStops:
         self.lower, self.upper, self.balance = float(lower), float(upper), float(balance)
         self.rate, self.resistance = float(rate), float(resistance)
         self.free_step = free_step
+        self._rows = [[float(c) for c in row] for row in free_step[:3]]
         self.motion = motion
         self.dt = float(dt)
 
@@ -284,8 +306,8 @@ class AxisStops:
                 continue
             released = False
             if remaining == self.dt:
-                z1 = self.free_step[:3] @ np.array([q, v, i, u, 1.0])
-                end = (float(z1[0]), float(z1[1]), float(z1[2]))
+                end = tuple(r[0] * q + r[1] * v + r[2] * i + r[3] * u + r[4]
+                            for r in self._rows)
             else:
                 end = self.motion.state(q, v, i, u, remaining)
             if self.lower - POSITION_TOLERANCE <= end[0] <= self.upper + POSITION_TOLERANCE:
