@@ -13,29 +13,32 @@
 # limitations under the License.
 
 """
-Offline simulator: the model core without a ROS graph, writing a CSV trajectory.
+Offline simulator: the model core without a ROS graph, writing the trajectory.
 
 Usage: ``simulate --voltages 14 10 4 --duration 5 --output run.csv`` (the paper's
 experiment is the default input), or ``--inputs FILE.csv`` with columns ``t,U1,U2,U3`` whose
-rows hold until the next row's time.  Malformed input exits with status 2 and one line.
+rows hold until the next row's time.  The output's suffix picks the format (.csv, .npz,
+.mcap, or none for a rosbag2 bag directory; :mod:`transelevator_ros.tools.output_formats`);
+without ``--output``, CSV goes to stdout.  Malformed input exits with status 2 and one line,
+and nothing is written.
 """
 
 import argparse
-import io
 import math
 import sys
-from typing import NamedTuple, Optional, Sequence, TextIO
+from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 
+from .output_formats import (FORMATS, OUTPUT_COLUMNS, output_format, OutputError, write_csv,
+                             write_output)
 from ..core.discrete import DiscreteModel
-from ..core.files import atomic_write, read_time_table
+from ..core.files import read_time_table
 from ..core.model import ModelError, TranselevatorModel
 from ..core.paper import EXPERIMENT_INPUTS as PAPER_INPUT_VOLTAGES
 from ..core.settings import ConfigError, load_params_file
 
-OUTPUT_COLUMNS = ('t', 'U1', 'U2', 'U3', 'X1', 'X2', 'X3', 'X4', 'X5', 'X6', 'X7', 'X8', 'X9',
-                  'Y1', 'Y2', 'Y3')
+__all__ = ['OUTPUT_COLUMNS', 'main', 'run', 'write_csv']
 INPUT_COLUMNS = ('t', 'U1', 'U2', 'U3')
 TIME_TOLERANCE = 1e-9
 """Fraction of a step by which a schedule time may miss a step time and still count on it."""
@@ -116,28 +119,15 @@ def run(model: TranselevatorModel, schedule: InputSchedule, duration: float, dt:
     return Run(times, inputs, states, model.output(states))
 
 
-def write_csv(result: Run, stream: TextIO) -> None:
-    """Write ``result`` as CSV with :data:`OUTPUT_COLUMNS`, floats to round-trip (%.17g)."""
-    table = np.column_stack((result.times, result.inputs, result.states, result.outputs))
-    stream.write(','.join(OUTPUT_COLUMNS) + '\n')
-    block = 4096
-    for start in range(0, table.shape[0], block):
-        buffer = io.StringIO()
-        np.savetxt(buffer, table[start:start + block], fmt='%.17g', delimiter=',')
-        stream.write(buffer.getvalue())
-
-
-def write_csv_atomically(result: Run, path: str) -> None:
-    """Write the CSV to ``path`` through a temporary file: complete or not at all."""
-    atomic_write(path, lambda stream: write_csv(result, stream))
-
-
 def build_parser() -> argparse.ArgumentParser:
     """Command-line parser of ``simulate``."""
     parser = argparse.ArgumentParser(
         prog='transelevator simulate',
         description='Offline transelevator simulator (Rubio et al. 2014): writes '
-        't,U1..U3,X1..X9,Y1..Y3 as CSV, one row per step.')
+        't,U1..U3,X1..X9,Y1..Y3, one row per step, in the format of the --output suffix.',
+        epilog='output formats, chosen by the --output suffix:\n' + '\n'.join(
+            f'  {suffix or "(none)":<7} {text}' for suffix, text in FORMATS.items()),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     source = parser.add_mutually_exclusive_group()
     source.add_argument('--voltages', nargs=3, type=float, metavar=('U1', 'U2', 'U3'),
                         help="constant voltages, V (default: the paper's 14 10 4)")
@@ -149,7 +139,9 @@ def build_parser() -> argparse.ArgumentParser:
                         metavar=('X', 'Z', 'Y'), help='m, at rest (default 0 0 0)')
     parser.add_argument('--params', metavar='FILE.yaml',
                         help='sim_node parameter file (default: config/transelevator.yaml)')
-    parser.add_argument('--output', metavar='FILE.csv', help='output CSV (default stdout)')
+    parser.add_argument('--output', metavar='PATH',
+                        help='FILE.csv, FILE.npz, FILE.mcap or a new DIRECTORY (rosbag2 bag); '
+                        'default: CSV on stdout')
     return parser
 
 
@@ -164,12 +156,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             schedule = read_input_schedule(args.inputs)
         else:
             schedule = constant_schedule(args.voltages or PAPER_INPUT_VOLTAGES)
+        if args.output:
+            output_format(args.output)   # a bad path fails before the run
         result = run(model, schedule, args.duration, args.dt, args.initial_position)
         if args.output:
-            write_csv_atomically(result, args.output)
+            write_output(args.output, result, model)
         else:
-            write_csv(result, sys.stdout)
-    except (InputError, ConfigError, ModelError) as exc:
+            write_csv(result, sys.stdout.buffer)
+            sys.stdout.flush()
+    except (InputError, ConfigError, ModelError, OutputError) as exc:
         parser.exit(2, f'simulate: error: {exc}\n')
     except BrokenPipeError:
         sys.stderr.close()

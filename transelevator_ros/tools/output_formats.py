@@ -1,0 +1,156 @@
+# Copyright 2026 The transelevator_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Writers of ``transelevator simulate``'s trajectory: CSV, NumPy .npz, MCAP file, rosbag2 bag.
+
+The format follows the output path: ``*.csv`` (text, %.17g, reads back exactly; for
+spreadsheets and ``analyze``), ``*.npz`` (binary arrays t, U, X, Y; the fastest, for
+numpy/pandas), ``*.mcap`` (one MCAP file with the sim_node's topics, for Foxglove and
+PlotJuggler) or a path without a suffix (a rosbag2 bag directory, MCAP storage, for
+``ros2 bag play``).  Every writer is atomic: it writes beside the target and renames, so
+the target is complete or untouched.
+"""
+
+import os
+from pathlib import Path
+import shutil
+import tempfile
+from typing import BinaryIO, Callable, Dict
+
+import numpy as np
+
+from .float_text import format_table
+
+OUTPUT_COLUMNS = ('t', 'U1', 'U2', 'U3', 'X1', 'X2', 'X3', 'X4', 'X5', 'X6', 'X7', 'X8', 'X9',
+                  'Y1', 'Y2', 'Y3')
+JOINT_NAMES = ('x_travel', 'z_lift', 'y_fork')
+CSV_BLOCK = 65536
+"""Rows formatted per call (bounds the memory of the CSV text)."""
+
+
+class OutputError(ValueError):
+    """An output path that cannot be written (one line: what and where)."""
+
+
+def table_of(result) -> np.ndarray:
+    """Return the (n, 16) table t, U1..U3, X1..X9, Y1..Y3 of a simulate ``Run``."""
+    return np.column_stack((result.times, result.inputs, result.states, result.outputs))
+
+
+def write_csv(result, stream: BinaryIO) -> None:
+    """Write ``result`` as CSV with :data:`OUTPUT_COLUMNS`, floats as ``%.17g``."""
+    table = table_of(result)
+    stream.write((','.join(OUTPUT_COLUMNS) + '\n').encode())
+    for start in range(0, table.shape[0], CSV_BLOCK):
+        stream.write(format_table(table[start:start + CSV_BLOCK]))
+
+
+def write_npz(result, stream: BinaryIO) -> None:
+    """Write ``result`` as an uncompressed .npz: t (n,), U (n, 3), X (n, 9), Y (n, 3)."""
+    np.savez(stream, t=result.times, U=result.inputs, X=result.states, Y=result.outputs,
+             columns=np.array(OUTPUT_COLUMNS))
+
+
+def _atomic_file(path: Path, write: Callable[[BinaryIO], None]) -> None:
+    directory = path.parent if str(path.parent) else Path('.')
+    handle, temporary = tempfile.mkstemp(prefix=f'.{path.name}.', dir=directory)
+    try:
+        os.fchmod(handle, 0o644)
+        with os.fdopen(handle, 'wb') as stream:
+            write(stream)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+def _bag_into(directory: Path, result, model) -> Path:
+    """Write the bag into the new ``directory``; return its .mcap file."""
+    from .bag_messages import write_bag
+    write_bag(directory, result, model)
+    files = sorted(directory.glob('*.mcap'))
+    return files[0]
+
+
+def write_mcap_file(path: Path, result, model) -> None:
+    """Write one MCAP file (the storage of a rosbag2 bag) at ``path``, atomically."""
+    scratch = Path(tempfile.mkdtemp(prefix=f'.{path.name}.', dir=path.parent or Path('.')))
+    try:
+        mcap = _bag_into(scratch / 'bag', result, model)
+        os.chmod(mcap, 0o644)
+        os.replace(mcap, path)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def write_bag_directory(path: Path, result, model) -> None:
+    """Write a rosbag2 bag directory (MCAP storage) at ``path``, atomically."""
+    if path.exists():
+        raise OutputError(f'{path}: exists; a bag directory must be a new path')
+    scratch = Path(tempfile.mkdtemp(prefix=f'.{path.name}.', dir=path.parent or Path('.')))
+    try:
+        bag = scratch / path.name
+        _bag_into(bag, result, model)
+        for mcap in bag.glob('*.mcap'):   # the bag names its storage after its directory
+            os.chmod(mcap, 0o644)
+        os.replace(bag, path)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+FORMATS: Dict[str, str] = {
+    '.csv': 'CSV text, %.17g, reads back exactly: spreadsheets, analyze, the validator',
+    '.npz': 'NumPy arrays t U X Y, the fastest: numpy / pandas (numpy.load)',
+    '.mcap': "one MCAP file of the sim_node's topics: Foxglove, PlotJuggler",
+    '': 'a new directory, a rosbag2 bag (MCAP) of those topics: ros2 bag play',
+}
+"""Output suffix -> what it writes and when to use it."""
+
+
+def output_format(path) -> str:
+    """
+    Return the format (a key of :data:`FORMATS`) of an output path.
+
+    :raises OutputError: a suffix that is not one of them, or a missing parent directory
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in FORMATS:
+        known = ', '.join(key for key in FORMATS if key)
+        raise OutputError(f'--output {path}: unknown suffix {suffix!r} (use {known}, or no '
+                          'suffix for a rosbag2 bag directory)')
+    parent = path.parent if str(path.parent) else Path('.')
+    if not parent.is_dir():
+        raise OutputError(f'--output {path}: directory {parent} does not exist')
+    if suffix == '' and path.exists():
+        raise OutputError(f'--output {path}: exists; a bag directory must be a new path')
+    return suffix
+
+
+def write_output(path, result, model) -> None:
+    """Write ``result`` to ``path`` in the format of its suffix, atomically."""
+    path = Path(path)
+    suffix = output_format(path)
+    try:
+        if suffix == '.csv':
+            _atomic_file(path, lambda stream: write_csv(result, stream))
+        elif suffix == '.npz':
+            _atomic_file(path, lambda stream: write_npz(result, stream))
+        elif suffix == '.mcap':
+            write_mcap_file(path, result, model)
+        else:
+            write_bag_directory(path, result, model)
+    except OSError as exc:
+        raise OutputError(f'--output {path}: cannot write ({exc.strerror})') from None
