@@ -32,7 +32,7 @@ setup(
     # ROS packages (rclpy, message packages) come from the ROS install or, on the pip-only
     # path, from requirements/ros-pypi.txt: never from here, so that a colcon build on a
     # full Jazzy install does not pull PyPI ROS wheels over the system ROS.
-    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML'],
+    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML', 'polars'],
     zip_safe=True,
     maintainer='transelevator_ros developers',
     maintainer_email='dev@transelevator.local',

@@ -17,10 +17,10 @@ Rows/s of ``transelevator simulate`` end to end per output format and run length
 
 ``python bench/bench_simulate.py [--durations 10 100 1000] [--rounds 2]`` runs the command
 line (a new Python process: imports, simulation at dt = 1 ms, writing) for each format
-(.csv, .npz, .mcap, a bag directory) and duration, and prints rows/s = (steps + 1) / wall
-seconds, as a range over rounds.  As a baseline in the same run it times the CSV writing of
-``numpy.savetxt(fmt='%.17g')`` (what simulate used before) on the same table, in process,
-against the new vectorised CSV text.
+(.csv, .npz, .parquet, .mcap, a bag directory) and duration, and prints rows/s = (steps + 1)
+/ wall seconds, as a range over rounds.  As a baseline in the same run it times the CSV
+writing of ``numpy.savetxt(fmt='%.17g')`` (what simulate used before) on the same table, in
+process, against the vectorised numpy text and polars (what simulate uses when installed).
 """
 
 import argparse
@@ -37,9 +37,9 @@ import numpy as np
 from transelevator_ros.core.model import TranselevatorModel
 from transelevator_ros.tools import simulate
 from transelevator_ros.tools.float_text import format_table
-from transelevator_ros.tools.output_formats import table_of
+from transelevator_ros.tools.output_formats import table_of, write_csv
 
-FORMATS = ('run.csv', 'run.npz', 'run.mcap', 'bag')
+FORMATS = ('run.csv', 'run.npz', 'run.parquet', 'run.mcap', 'bag')
 
 
 def end_to_end(duration: float, target: Path) -> float:
@@ -61,7 +61,11 @@ def csv_baseline(duration: float):
     start = time.perf_counter()
     format_table(table)
     new = table.shape[0] / (time.perf_counter() - start)
-    return old, new
+    start = time.perf_counter()
+    write_csv(simulate.Run(table[:, 0], table[:, 1:4], table[:, 4:13], table[:, 13:]),
+              io.BytesIO(), engine='polars')
+    fast = table.shape[0] / (time.perf_counter() - start)
+    return old, new, fast
 
 
 def main():
@@ -87,10 +91,12 @@ def main():
                     shutil.rmtree(target) if target.is_dir() else target.unlink()
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
-    old, new = np.array(baseline).T
+    old, new, fast = np.array(baseline).T
     print(f'CSV text in process ({args.durations[0]:g} s table): numpy.savetxt '
           f'{old.min():,.0f}-{old.max():,.0f} rows/s, vectorised {new.min():,.0f}-'
-          f'{new.max():,.0f} rows/s ({(new / old).min():.1f}-{(new / old).max():.1f}x)')
+          f'{new.max():,.0f} rows/s ({(new / old).min():.1f}-{(new / old).max():.1f}x), '
+          f'polars {fast.min():,.0f}-{fast.max():,.0f} rows/s '
+          f'({(fast / old).min():.1f}-{(fast / old).max():.1f}x)')
     print(f'simulate end to end (new process, dt = 1 ms), {args.rounds} rounds')
     print(f'{"duration s":>10}  {"output":<10}{"rows/s":>24}{"bytes/row":>11}')
     for (duration, name), values in rates.items():

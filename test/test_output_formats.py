@@ -27,7 +27,7 @@ from transelevator_ros.core.model import TranselevatorModel
 from transelevator_ros.tools import simulate
 from transelevator_ros.tools.bag_messages import layouts
 from transelevator_ros.tools.float_text import format_table
-from transelevator_ros.tools.output_formats import table_of
+from transelevator_ros.tools.output_formats import OUTPUT_COLUMNS, table_of
 
 
 def savetxt(table):
@@ -157,7 +157,7 @@ def test_a_bag_output_holds_the_sim_nodes_topics_with_the_runs_values(tmp_path, 
 
 
 @pytest.mark.parametrize('target, message', [
-    ('run.parquet', r"unknown suffix '\.parquet'"),
+    ('run.xlsx', r"unknown suffix '\.xlsx'"),
     ('missing/run.csv', 'does not exist'),
     ('existing', 'exists; a bag directory must be a new path'),
 ], ids=['unknown suffix', 'missing directory', 'existing bag directory'])
@@ -180,3 +180,30 @@ def test_help_says_which_format_to_use_when():
         line = next(line for line in result.stdout.splitlines() if line.strip().startswith(
             suffix))
         assert use in line
+
+
+def test_csv_from_polars_and_from_numpy_read_back_to_the_same_doubles_and_parquet_too(tmp_path):
+    import polars
+
+    from transelevator_ros.tools.output_formats import write_csv, write_parquet
+    from transelevator_ros.tools.simulate import Run
+
+    rng = np.random.default_rng(5)
+    table = rng.standard_normal((300, 16)) * 10.0 ** rng.integers(-300, 300, (300, 16))
+    table[0, :4] = (0.0, 5e-324, 14.0, 0.1 + 0.2)
+    result = Run(table[:, 0], table[:, 1:4], table[:, 4:13], table[:, 13:])
+    texts = {}
+    for engine in ('polars', 'numpy'):
+        path = tmp_path / f'{engine}.csv'
+        with open(path, 'wb') as stream:
+            write_csv(result, stream, engine=engine)
+        texts[engine] = path.read_text()
+        back = np.loadtxt(path, delimiter=',', skiprows=1)
+        np.testing.assert_array_equal(back, table)
+        assert texts[engine].splitlines()[0] == ','.join(OUTPUT_COLUMNS)
+    assert texts['polars'] != texts['numpy'], 'two different engines were really used'
+    with open(tmp_path / 'run.parquet', 'wb') as stream:
+        write_parquet(result, stream)
+    frame = polars.read_parquet(tmp_path / 'run.parquet')
+    assert frame.columns == list(OUTPUT_COLUMNS)
+    np.testing.assert_array_equal(frame.to_numpy(), table)

@@ -63,7 +63,7 @@ def test_the_default_run_is_the_papers_experiment_on_stdout():
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
     assert lines[0].startswith('t,U1,U2,U3,X1') and len(lines) == 12
-    assert lines[1].split(',')[1:4] == ['14', '10', '4']
+    assert [float(v) for v in lines[1].split(',')[1:4]] == [14.0, 10.0, 4.0]
 
 
 def test_an_input_file_holds_each_row_until_the_next_rows_time(tmp_path):

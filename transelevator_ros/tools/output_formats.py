@@ -15,12 +15,16 @@
 """
 Writers of ``transelevator simulate``'s trajectory: CSV, NumPy .npz, MCAP file, rosbag2 bag.
 
-The format follows the output path: ``*.csv`` (text, %.17g, reads back exactly; for
-spreadsheets and ``analyze``), ``*.npz`` (binary arrays t, U, X, Y; the fastest, for
-numpy/pandas), ``*.mcap`` (one MCAP file with the sim_node's topics, for Foxglove and
-PlotJuggler) or a path without a suffix (a rosbag2 bag directory, MCAP storage, for
-``ros2 bag play``).  Every writer is atomic: it writes beside the target and renames, so
-the target is complete or untouched.
+The format follows the output path: ``*.csv`` (text that reads back exactly; for
+spreadsheets and ``analyze``), ``*.npz`` (binary arrays t, U, X, Y; for numpy), ``*.parquet``
+(a columnar table; for pandas, polars, DuckDB, Spark), ``*.mcap`` (one MCAP file with the
+sim_node's topics, for Foxglove and PlotJuggler) or a path without a suffix (a rosbag2 bag
+directory, MCAP storage, for ``ros2 bag play``).  Every writer is atomic: it writes beside the
+target and renames, so the target is complete or untouched.
+
+CSV text: with polars installed (a dependency of the package) polars writes it, each number
+as the shortest text that reads back to the same double; without it, a vectorised numpy
+writer prints ``%.17g`` (the same values, a few times slower).  Parquet needs polars.
 """
 
 import os
@@ -49,12 +53,44 @@ def table_of(result) -> np.ndarray:
     return np.column_stack((result.times, result.inputs, result.states, result.outputs))
 
 
-def write_csv(result, stream: BinaryIO) -> None:
-    """Write ``result`` as CSV with :data:`OUTPUT_COLUMNS`, floats as ``%.17g``."""
+def _polars():
+    try:
+        import polars
+    except ImportError:
+        return None
+    return polars
+
+
+def _frame(polars, table: np.ndarray):
+    return polars.DataFrame(table, schema=list(OUTPUT_COLUMNS))
+
+
+def write_csv(result, stream: BinaryIO, engine: str = 'auto') -> None:
+    """
+    Write ``result`` as CSV with :data:`OUTPUT_COLUMNS`; every number reads back exactly.
+
+    :param engine: ``'polars'``, ``'numpy'`` (``%.17g``) or ``'auto'`` (polars if installed)
+    """
     table = table_of(result)
+    polars = _polars() if engine in ('auto', 'polars') else None
+    if engine == 'polars' and polars is None:
+        raise OutputError('CSV with engine polars needs the polars package (pip install polars)')
+    if polars is not None:
+        for start in range(0, table.shape[0], CSV_BLOCK):
+            _frame(polars, table[start:start + CSV_BLOCK]).write_csv(
+                stream, include_header=start == 0)
+        return
     stream.write((','.join(OUTPUT_COLUMNS) + '\n').encode())
     for start in range(0, table.shape[0], CSV_BLOCK):
         stream.write(format_table(table[start:start + CSV_BLOCK]))
+
+
+def write_parquet(result, stream: BinaryIO) -> None:
+    """Write ``result`` as a Parquet table with :data:`OUTPUT_COLUMNS` (needs polars)."""
+    polars = _polars()
+    if polars is None:
+        raise OutputError('Parquet output needs the polars package (pip install polars)')
+    _frame(polars, table_of(result)).write_parquet(stream)
 
 
 def write_npz(result, stream: BinaryIO) -> None:
@@ -112,7 +148,8 @@ def write_bag_directory(path: Path, result, model) -> None:
 
 FORMATS: Dict[str, str] = {
     '.csv': 'CSV text, %.17g, reads back exactly: spreadsheets, analyze, the validator',
-    '.npz': 'NumPy arrays t U X Y, the fastest: numpy / pandas (numpy.load)',
+    '.npz': 'NumPy arrays t U X Y, the fastest: numpy (numpy.load)',
+    '.parquet': 'a columnar table, fast and compact: pandas, polars, DuckDB, Spark',
     '.mcap': "one MCAP file of the sim_node's topics: Foxglove, PlotJuggler",
     '': 'a new directory, a rosbag2 bag (MCAP) of those topics: ros2 bag play',
 }
@@ -127,6 +164,9 @@ def output_format(path) -> str:
     """
     path = Path(path)
     suffix = path.suffix.lower()
+    if suffix == '.parquet' and _polars() is None:
+        raise OutputError(f'--output {path}: Parquet output needs the polars package '
+                          '(pip install polars)')
     if suffix not in FORMATS:
         known = ', '.join(key for key in FORMATS if key)
         raise OutputError(f'--output {path}: unknown suffix {suffix!r} (use {known}, or no '
@@ -148,6 +188,8 @@ def write_output(path, result, model) -> None:
             _atomic_file(path, lambda stream: write_csv(result, stream))
         elif suffix == '.npz':
             _atomic_file(path, lambda stream: write_npz(result, stream))
+        elif suffix == '.parquet':
+            _atomic_file(path, lambda stream: write_parquet(result, stream))
         elif suffix == '.mcap':
             write_mcap_file(path, result, model)
         else:
