@@ -58,3 +58,6 @@
     - y_fork
     diagnostics_rate: 1.0
     max_lag: 1.0
+    publish_robot_description: true
+    publish_markers: true
+    markers_rate: 10.0

@@ -85,6 +85,13 @@ SIM_SETTINGS: Dict[str, Setting] = {
     'max_lag': Setting(1.0, 's', 'paced modes: longest backlog of simulated time that is caught '
                        'up; beyond it the excess is dropped (a slip, counted in /diagnostics)',
                        0.001, 3600.0),
+    'publish_robot_description': Setting(True, '', 'publish the URDF on robot_description '
+                                         '(std_msgs/String, transient local); off when a '
+                                         'robot_state_publisher publishes it'),
+    'publish_markers': Setting(True, '', 'publish visualization_msgs/MarkerArray on markers: '
+                               'the crane (and its rack) in base_link, at the latest sample'),
+    'markers_rate': Setting(10.0, 'Hz', 'highest rate of markers (wall clock), each stamped '
+                            'with the simulated time of its sample', 0.1, 100.0),
 }
 """Non-physical parameters of sim_node, with Table-1-independent defaults."""
 

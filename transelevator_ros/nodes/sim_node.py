@@ -54,6 +54,7 @@ from .sim_diagnostics import CommandCounters, diagnostics
 from .sim_outputs import SampleOutputs, vector_values
 from .sim_parameters import (Built, current_values, declare_all, help_text,
                              integers_as_doubles, StartupError, validate)
+from .sim_visuals import SimVisuals
 from .spinning import EXECUTORS, make_executor, non_ros_arguments, params_files, spin
 from ..core.pacing import Pacer, PublishGrid
 from ..core.params import AXES, flat_parameter_names, ParameterError, TranselevatorParams
@@ -140,6 +141,7 @@ class TranselevatorSimulator(Node):
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._tick_timer = None
+        self.visuals = SimVisuals(self, self.outputs.stamp)
         self._publish_until(0)
         self._restart_schedule()
         self._diagnostics_timer = self.create_timer(
@@ -251,6 +253,7 @@ class TranselevatorSimulator(Node):
             self.outputs.publish_applied(self.core.drain_applied())
             self.outputs.publish(steps, states, self.sensor.read(states),
                                  states[:, 2::3] * self._km)
+            self.visuals.sample(steps[-1], states[-1])
             self.grid.consume(len(steps))
             self._report_timeouts()
         return len(steps)
