@@ -29,7 +29,6 @@ import shutil
 import subprocess
 
 import pytest
-import yaml
 
 from transelevator_ros.core import description
 from transelevator_ros.nodes import sim_visuals
@@ -142,6 +141,7 @@ def test_the_launch_files_pass_the_package_flake8_configuration():
 
 
 def test_the_rviz_view_shows_the_robot_model_and_the_markers_in_base_link():
+    import yaml
     config = yaml.safe_load((ROOT / 'rviz' / 'transelevator.rviz').read_text())
     manager = config['Visualization Manager']
     assert manager['Global Options']['Fixed Frame'] == description.BASE_LINK

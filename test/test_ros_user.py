@@ -33,7 +33,8 @@ EXPERIMENT = (14.0, 10.0, 4.0)
 
 
 def assert_on_grid(stamps, period):
-    """Stamps strictly increase on a grid of ``period`` ns from t = 0, and most are adjacent.
+    """
+    Check that stamps lie on a grid of ``period`` ns from t = 0, mostly adjacent.
 
     (A reliable KEEP_LAST writer may drop for a reader over a second behind: not a rate.)
     """

@@ -25,11 +25,11 @@ import shutil
 import subprocess
 
 import pytest
-from user_probe import crane, stamp_ns, TIMEOUT
 
 from transelevator_ros.core import description
 from transelevator_ros.core.params import TranselevatorParams
 from transelevator_ros.nodes.sim_parameters import parameter_table
+from user_probe import crane, stamp_ns, TIMEOUT
 
 ROOT = Path(__file__).resolve().parent.parent
 OK, WARN = b'\x00', b'\x01'

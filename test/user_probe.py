@@ -135,7 +135,7 @@ class UserProbe:
         return future.result().values
 
     def positions(self):
-        """Return the latest joint positions (m, x z y), or None before any sample."""
+        """Return the latest sample's joint positions: m, x z y (None before any sample)."""
         return list(self.joints[-1].position) if self.joints else None
 
     def axis_status(self, axis: str):
