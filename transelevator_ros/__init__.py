@@ -13,11 +13,3 @@
 # limitations under the License.
 
 """Transelevator emulator after Rubio et al., Neural Comput & Applic 24:277-285 (2014)."""
-
-import os as _os
-
-# The model's matrices are at most 13x13: BLAS threads only add contention.  On this 2-core
-# machine under load a threaded OpenBLAS took 8 ms for a 5x5 expm that takes 27 us on one
-# thread.  Effective only when this package is imported before numpy (the console scripts,
-# the tests' conftest); an explicit user setting wins.
-_os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')

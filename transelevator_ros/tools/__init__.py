@@ -13,3 +13,12 @@
 # limitations under the License.
 
 """Offline command-line tools (no rclpy), reached through the ``transelevator`` command."""
+
+import os as _os
+
+# The model's matrices are at most 13x13: BLAS threads only add contention.  On this 2-core
+# machine under load a threaded OpenBLAS took 8 ms for a 5x5 expm that takes 27 us on one
+# thread.  Set here, in the packages of the executables, before any of their modules imports
+# numpy; not in the package root, which the pytest plugin (transelevator_ros.testing) imports
+# in every pytest run of the environment.  An explicit user setting wins.
+_os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
