@@ -28,11 +28,14 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/urdf', glob('urdf/*.urdf')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+        ('share/' + package_name + '/rviz', glob('rviz/*.rviz')),
     ],
     # ROS packages (rclpy, message packages) come from the ROS install or, on the pip-only
     # path, from requirements/ros-pypi.txt: never from here, so that a colcon build on a
     # full Jazzy install does not pull PyPI ROS wheels over the system ROS.
-    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML'],
+    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML', 'polars'],
     zip_safe=True,
     maintainer='transelevator_ros developers',
     maintainer_email='dev@transelevator.local',
@@ -42,10 +45,9 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'simulate = transelevator_ros.tools.simulate:main',
             'sim_node = transelevator_ros.nodes.sim_node:main',
             'validator_node = transelevator_ros.nodes.validator_node:main',
-            'analyze = transelevator_ros.tools.analyze:main',
+            'transelevator = transelevator_ros.tools.cli:main',
         ],
     },
 )

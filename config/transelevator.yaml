@@ -48,10 +48,16 @@
     adc_bits: 0
     seed: 0
     real_time_factor: 1.0
-    publish_clock: false
+    publish_clock: true
+    lockstep: false
+    command_reliability: reliable
+    publish_axis_topics: true
     joint_names:
     - x_travel
     - z_lift
     - y_fork
     diagnostics_rate: 1.0
     max_lag: 1.0
+    publish_robot_description: true
+    publish_markers: true
+    markers_rate: 10.0
