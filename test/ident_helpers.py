@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Shared pieces of the identification tests and bench: perturbed rigs, recordings, sensor."""
+"""Shared pieces of the identification tests and bench: perturbed rigs and their recordings."""
 
 import numpy as np
 
@@ -20,6 +20,7 @@ from transelevator_ros.core.discrete import DiscreteModel
 from transelevator_ros.core.model import TranselevatorModel
 from transelevator_ros.core.params import GLOBAL_FIELDS, TranselevatorParams
 from transelevator_ros.core.recording_io import from_arrays
+from transelevator_ros.core.sensor import PotSensor
 
 
 def perturbed_params(seed: int, fraction: float = 0.3) -> TranselevatorParams:
@@ -31,25 +32,12 @@ def perturbed_params(seed: int, fraction: float = 0.3) -> TranselevatorParams:
     return table.with_flat(flat)
 
 
-def sensor(y: np.ndarray, vomax, noise_std: float = 0.0, adc_bits: int = 0, seed: int = 0):
-    """Return readings as sim_node makes them: noise, then clip to 0..Vomax and quantise."""
-    vomax = np.asarray(vomax, dtype=float)
-    out = np.array(y, dtype=float)
-    if noise_std > 0.0:
-        out = out + np.random.default_rng(seed).normal(0.0, noise_std, out.shape)
-    if adc_bits > 0:
-        levels = float(2 ** adc_bits - 1)
-        out = np.round(np.clip(out / vomax, 0.0, 1.0) * levels) / levels * vomax
-    return out
-
-
 def record(params: TranselevatorParams, u: np.ndarray, dt: float = 1e-3, noise_std=0.0,
            adc_bits=0, seed=0, initial_position=(0.0, 0.0, 0.0)):
     """Return (Recording, noise-free outputs) of ``params`` under per-step inputs ``u`` (N, 3)."""
     model = TranselevatorModel(params)
     states = DiscreteModel(model, dt).simulate(model.initial_state(initial_position), u)
     clean = model.output(states)
-    vomax = [ax.pot_max_voltage for ax in params.axes]
-    readings = sensor(clean, vomax, noise_std, adc_bits, seed)
+    readings = PotSensor(model, noise_std, adc_bits, seed).read(states)   # sim_node's sensor
     t = np.arange(u.shape[0] + 1) * dt
     return from_arrays(t, np.vstack((u, u[-1:])), readings, 'test rig'), clean

@@ -77,6 +77,19 @@ def test_excite_simulate_identify_recovers_the_rigs_combinations(tmp_path):
                   'check.csv'), ('analyze', '--params', 'fit.yaml')):
         result = cli(*args, cwd=tmp_path)
         assert result.returncode == 0, (args[0], result.stderr)
+    # the same rig recorded as sim_node publishes (a bag, outputs at 100 Hz)
+    for args in (('simulate', '--inputs', 's.csv', '--params', 'rig.yaml', '--duration', '30',
+                  '--output-rate', '100', '--output', 'recbag'),
+                 ('identify', '--data', 'recbag', '--output', 'fitb.yaml', '--json',
+                  'fitb.json', '--figure', 'none')):
+        result = cli(*args, cwd=tmp_path)
+        assert result.returncode == 0, (args[0], result.stderr)
+    report = json.loads((tmp_path / 'fitb.json').read_text())
+    assert report['samples'] == 3001
+    for k, name in enumerate(AXES):
+        for combination in report['axes'][name]['combinations'].values():
+            truth = combination_value(combination['symbol'], rig, k)
+            assert combination['estimate'] == pytest.approx(truth, rel=1e-3)
 
 
 def test_a_bag_of_applied_and_pot_voltages_is_identified(tmp_path):
