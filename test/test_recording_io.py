@@ -105,6 +105,14 @@ def test_inputs_that_change_only_with_the_outputs_give_the_coarser_exact_grid(tm
     np.testing.assert_array_equal(recording.u, u[::10])
 
 
+def test_a_bare_mcap_file_is_read_as_a_bag(tmp_path):
+    (us, uv), (ys, yv), (u, clean, samples) = sim_recording()
+    write_bag(tmp_path / 'bag', us, uv, ys, yv)
+    mcap = next((tmp_path / 'bag').glob('*.mcap'))
+    recording = read_recording(mcap)
+    np.testing.assert_array_equal(recording.y, clean[samples])
+
+
 def test_a_bag_of_several_cranes_needs_a_namespace(tmp_path):
     (us, uv), (ys, yv), _ = sim_recording()
     bag = tmp_path / 'bag'

@@ -39,6 +39,8 @@ MIN_STEP = 1e-5
 UNIFORM_TOLERANCE = 1e-6
 """Relative deviation of a CSV time step from the mean step that still counts as uniform."""
 AXIS_KEYS = ('x', 'z', 'y')
+BAG_SUFFIXES = ('.mcap', '.db3')
+"""Files read as a bag (rosbags reads a bare MCAP or SQLite storage file too)."""
 VECTOR_FIELD = {'x': 'x', 'z': 'z', 'y': 'y'}
 """Vector3Stamped field of each axis: x = U1/Y1, z = U2/Y2, y = U3/Y3 (CONTRACT)."""
 
@@ -280,9 +282,9 @@ def read_bag(path, namespace: str = '', dt: Optional[float] = None) -> Recording
 
 
 def read_recording(path, namespace: str = '', dt: Optional[float] = None) -> Recording:
-    """Read a CSV file or a rosbag2 directory, by what ``path`` is."""
+    """Read a CSV file, a rosbag2 directory or a bag file (.mcap, .db3), by what ``path`` is."""
     path = Path(path)
-    if path.is_dir():
+    if path.is_dir() or (path.suffix in BAG_SUFFIXES and path.is_file()):
         return read_bag(path, namespace, dt)
     if not path.exists():
         raise RecordingError(f'{path}: no such file or bag directory')
