@@ -36,7 +36,7 @@ from test_validator_node import (Output, read_bag, read_report, record_through_a
                                  start_sim)
 
 from transelevator_ros.core.reference import load_reference, ReferenceDataError
-from transelevator_ros.nodes.validator_node import recover_bag
+from transelevator_ros.core.bagio import BagError, recover_bag
 
 CLOCKED_SIM = ('-p', 'publish_clock:=true', '-p', 'real_time_factor:=1.0',
                '-p', 'publish_rate:=100.0')
@@ -97,11 +97,11 @@ def test_after_sigkill_rosbags_refuses_the_bag_and_recover_bag_rebuilds_it(tmp_p
 
 def test_recover_bag_refuses_what_is_not_an_mcap_recording(tmp_path):
     (tmp_path / 'empty').mkdir()
-    with pytest.raises(ValueError, match='no .mcap file to recover'):
+    with pytest.raises(BagError, match='no .mcap file to recover'):
         recover_bag(tmp_path / 'empty', tmp_path / 'out1')
     (tmp_path / 'text.mcap').write_text('hello')
-    with pytest.raises(ValueError, match='not an MCAP file'):
+    with pytest.raises(BagError, match='not an MCAP file'):
         recover_bag(tmp_path / 'text.mcap', tmp_path / 'out2')
     (tmp_path / 'head.mcap').write_bytes(b'\x89MCAP0\r\n\x01' + bytes(8))
-    with pytest.raises(ValueError, match='no complete chunk'):
+    with pytest.raises(BagError, match='no complete chunk'):
         recover_bag(tmp_path / 'head.mcap', tmp_path / 'out3')

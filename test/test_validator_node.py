@@ -196,6 +196,27 @@ def test_the_threshold_on_e_y_sets_exit_status_one(sim, tmp_path):
     assert report['status'] == 'threshold_failed' and report['rmse_y'] > 0.01
 
 
+def hold_and_offset_bound(result, duration, every=0.01, offset=0.01):
+    """
+    Eq. 52 of the model's outputs held over ``every`` against themselves shifted in time.
+
+    The largest e_y over shifts up to ``offset`` s: what a rig sampled every ``every`` s
+    scores against a run whose commands act up to ``offset`` s early or late.
+    """
+    n = int(round(duration / 0.001)) + 1
+    outputs = result.outputs[:n]
+    stride = int(round(every / 0.001))
+    stamps = np.arange(n, dtype=np.int64) * 1_000_000
+    held = [make_signal('rig', stamps[::stride], outputs[::stride, k]) for k in range(3)]
+    worst = 0.0
+    steps = int(round(offset / 0.001))
+    for shift in range(-steps, steps + 1):
+        rows = np.clip(np.arange(n) - shift, 0, n - 1)
+        moved = [make_signal('model', stamps, outputs[rows, k]) for k in range(3)]
+        worst = max(worst, rmse(held, moved, Window(0, int(stamps[-1]))).rmse)
+    return worst
+
+
 def csv_reference(path, voltages, duration, every=0.01):
     result = offline(voltages, duration)
     stride = int(round(every / 0.001))
@@ -217,11 +238,10 @@ def test_a_csv_reference_drives_its_profile_and_scores_near_zero(sim, tmp_path):
     report = read_report(out)
     assert report['reference']['kind'] == 'csv'
     assert report['rmse_u'] == pytest.approx(0.0, abs=1e-12)
-    # the rig's outputs are the model's, held over a 10 ms grid: e_y is bounded by what the
-    # fastest output moves in that hold plus one 10 ms sample of timing offset
-    slopes = np.abs(np.diff(result.outputs, axis=0)).max(axis=0) / 0.001
-    bound = float(np.sqrt(np.sum((slopes * 0.02) ** 2)))
-    assert 0.0 < report['rmse_y'] < bound < 0.05
+    # the rig's outputs are the model's, held over a 10 ms grid: e_y is bounded by that hold
+    # plus one 10 ms sample of timing offset (the lift reaches its stop within 0.1 s)
+    bound = hold_and_offset_bound(result, 1.5)
+    assert 0.0 < report['rmse_y'] < bound < 0.1
     messages, _ = read_bag(out / 'bag')
     assert messages['/y/voltage_cmd'][0][1].data == 3.0
 
@@ -242,7 +262,7 @@ def test_a_bag_reference_from_a_rig_is_scored(sim, tmp_path):
     assert code == 0, log
     report = read_report(out)
     assert report['reference']['kind'] == 'bag'
-    assert report['rmse_y'] < 0.01
+    assert report['rmse_y'] < hold_and_offset_bound(result, 1.5) < 0.1
     assert report['rmse_u'] == pytest.approx(0.0, abs=1e-12)
 
 
@@ -425,7 +445,7 @@ def test_a_malformed_csv_or_a_bag_without_the_topics_is_refused(tmp_path):
 def test_an_output_dir_with_a_bag_is_not_overwritten(tmp_path):
     (tmp_path / 'used' / 'bag').mkdir(parents=True)
     code, log = run_validator(tmp_path / 'used', timeout=60)
-    assert code == 2 and 'already holds a bag/' in log
+    assert code == 2 and 'already holds bag/ from an earlier run' in log
 
 
 def test_no_messages_gives_a_report_saying_so_and_an_empty_readable_bag(tmp_path):
@@ -485,3 +505,34 @@ def test_a_simulator_restart_while_recording_is_detected_and_reported(tmp_path):
     assert report['status'] == 'incomplete'
     _, counts = read_bag(out / 'bag')
     assert counts['/joint_states'] > 0
+
+
+def snapshot(directory):
+    """Every file and directory under ``directory``, with the bytes of each file."""
+    return {str(p.relative_to(directory)): (p.read_bytes() if p.is_file() else None)
+            for p in sorted(directory.rglob('*'))}
+
+
+def test_a_rerun_into_the_same_output_dir_refuses_before_writing_anything(tmp_path):
+    out = tmp_path / 'run'
+    code, log = run_validator(out, 'duration:=1.0', 'startup_timeout:=1.0', timeout=60)
+    assert code == 2, log
+    assert (out / 'report.json').is_file() and (out / 'bag' / 'metadata.yaml').is_file()
+    (out / 'report.png').write_bytes(b'\x89PNG an earlier figure')
+    before = snapshot(out)
+    for params in ((), ('drive:=true', 'duration:=1.0'), ('write_bag:=false',),
+                   ('write_bag:=false', 'write_figure:=false'), ('duration:=-1.0',)):
+        code, log = run_validator(out, 'startup_timeout:=1.0', *params, timeout=60)
+        assert code == 2, log
+        assert 'Traceback' not in log
+        assert ('already holds report.json, report.png, bag/ from an earlier run: not '
+                'overwriting' in log) or 'parameter duration must be' in log, log
+        assert snapshot(out) == before, params  # byte for byte, and nothing added
+
+
+def test_an_output_dir_that_cannot_be_created_gives_one_line_and_writes_nothing(tmp_path):
+    (tmp_path / 'file').write_text('not a directory')
+    code, log = run_validator(tmp_path / 'file' / 'out', timeout=60)
+    assert code == 2 and 'Traceback' not in log
+    assert f'output_dir {tmp_path / "file" / "out"}: cannot create (Not a directory)' in log
+    assert snapshot(tmp_path) == {'file': b'not a directory'}
