@@ -25,6 +25,11 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- validator bags: rosbags from PyPI through its rosdep key -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- The validator writes its bags with the Python package mcap (PyPI: mcap), which has no
+       rosdep key: install it with `pip install mcap` (requirements/runtime.txt pins it);
+       without it validator_node stops at start naming it (or run it with write_bag:=false). -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -32,7 +32,10 @@ setup(
     # ROS packages (rclpy, message packages) come from the ROS install or, on the pip-only
     # path, from requirements/ros-pypi.txt: never from here, so that a colcon build on a
     # full Jazzy install does not pull PyPI ROS wheels over the system ROS.
-    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML'],
+    # every runtime dependency of every feature (a plain `pip install .` gives them all):
+    # the validator's bag (mcap writes it, rosbags' type store and Reader) and figure
+    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML', 'matplotlib', 'mcap>=1.1',
+                      'rosbags>=0.10'],
     zip_safe=True,
     maintainer='transelevator_ros developers',
     maintainer_email='dev@transelevator.local',
