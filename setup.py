@@ -45,10 +45,9 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'simulate = transelevator_ros.tools.simulate:main',
+            'transelevator = transelevator_ros.tools.cli:main',
             'sim_node = transelevator_ros.nodes.sim_node:main',
             'validator_node = transelevator_ros.nodes.validator_node:main',
-            'analyze = transelevator_ros.tools.analyze:main',
         ],
     },
 )
