@@ -35,8 +35,8 @@ from rosbags.rosbag2.errors import ReaderError
 from test_validator_node import (Output, read_bag, read_report, record_through_a_restart,
                                  start_sim)
 
-from transelevator_ros.core.reference import load_reference, ReferenceDataError
 from transelevator_ros.core.bagio import BagError, recover_bag
+from transelevator_ros.core.reference import load_reference, ReferenceDataError
 
 CLOCKED_SIM = ('-p', 'publish_clock:=true', '-p', 'real_time_factor:=1.0',
                '-p', 'publish_rate:=100.0')

@@ -77,10 +77,12 @@ class BagWriter:
     """
     A new rosbag2 bag at ``path`` (a directory that must not exist), MCAP storage.
 
+    :param chunk_size: bytes per MCAP chunk (default :data:`CHUNK_SIZE`)
+
     :raises BagError: the directory exists or cannot be created
     """
 
-    def __init__(self, path, chunk_size: int = CHUNK_SIZE):
+    def __init__(self, path, chunk_size: Optional[int] = None):
         self.path = Path(path)
         try:
             self.path.mkdir()
@@ -88,7 +90,7 @@ class BagWriter:
             raise BagError(f'bag {self.path}: cannot create ({exc.strerror})') from None
         self.file = self.path / f'{self.path.name}.mcap'
         self._stream = _WriteThrough(self.file)
-        self._writer = Writer(self._stream, chunk_size=chunk_size,
+        self._writer = Writer(self._stream, chunk_size=chunk_size or CHUNK_SIZE,
                               compression=CompressionType.NONE)
         self._writer.start(profile=PROFILE, library='transelevator_ros')
         self._typestore = _typestore()

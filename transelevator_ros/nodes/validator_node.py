@@ -41,7 +41,6 @@ Exit status (:mod:`~transelevator_ros.core.report`): 0 scored, 1 ``rmse_y`` abov
 """
 
 import datetime
-import math
 from pathlib import Path
 import signal
 import sys
@@ -64,44 +63,13 @@ from .validator_drive import PhasesMixin
 from ..core import optional, outdir
 from ..core.metrics import NS_PER_S
 from ..core.recording import CLOCK_MISMATCH_NS, Recording
-from ..core.reference import (
-    DEFAULT_INPUT_TOPICS, DEFAULT_OUTPUT_TOPICS, load_reference, Reference,
-    ReferenceDataError)
+from ..core.reference import load_reference, Reference, ReferenceDataError
 from ..core.report import (
     analyse, base_report, EXIT_INCOMPLETE, RunFacts, settle, table, to_json)
 from ..core.settings import VALIDATOR_NODE_NAME
+from ..core.validator_config import check_parameters, NUMERIC, PARAMETERS
 
-EXECUTORS = ('single', 'events')
-
-PARAMETERS = {
-    'reference': ('paper', "'paper', a CSV file t,U1,U2,U3,Y1,Y2,Y3 or a rosbag2 bag"),
-    'reference_input_topics': (list(DEFAULT_INPUT_TOPICS),
-                               'input (U1..U3) topics in a reference bag'),
-    'reference_output_topics': (list(DEFAULT_OUTPUT_TOPICS),
-                                'output (Y1..Y3) topics in a reference bag'),
-    'drive': (False, 'reset the simulator and publish the reference inputs'),
-    'duration': (10.0, 's of recording (ROS clock); 0 = until stopped (passive only)'),
-    'output_dir': ('', 'directory for report.json, report.png and bag/ (empty: '
-                   './validation_<UTC time>)'),
-    'max_rmse_y': (0.0, 'V: exit status 1 when rmse_y exceeds it (0 = no threshold)'),
-    'command_topics': (list(DEFAULT_INPUT_TOPICS), 'command topics U1..U3 (Float64, V)'),
-    'output_topics': (list(DEFAULT_OUTPUT_TOPICS), 'potentiometer topics Y1..Y3 (Float64, V)'),
-    'joint_states_topic': ('joint_states', 'sensor_msgs/JointState of the simulator'),
-    'reset_service': ('reset', 'std_srvs/Trigger of the simulator (drive mode)'),
-    'pause_service': ('pause', "std_srvs/SetBool of the simulator (drive mode; '' = none)"),
-    'command_rate': (20.0, 'Hz (ROS clock): rate of the command messages in drive mode'),
-    'startup_timeout': (10.0, 's (wall): wait for the simulator or a first message; also '
-                        'the longest silence tolerated while recording'),
-    'executor': ('single', '"single" (SingleThreadedExecutor: sequence numbers, exact '
-                 'stamps) or "events" (EventsExecutor: higher rates, receive-time stamps)'),
-    'write_bag': (True, 'write the rosbag2 bag'),
-    'write_figure': (True, 'write report.png'),
-}
-"""Parameter name: (default, description).  All read-only."""
-
-NUMERIC = ('duration', 'max_rmse_y', 'command_rate', 'startup_timeout')
-TOPIC_LISTS = ('command_topics', 'output_topics', 'reference_input_topics',
-               'reference_output_topics')
+__all__ = ['main', 'make_executor', 'PARAMETERS', 'ValidatorNode']
 
 
 class SetupError(ValueError):
@@ -162,25 +130,10 @@ class ValidatorNode(PhasesMixin, Node):
                 errors.append(f'parameter {name}: {exc}')
         if errors:
             raise SetupError(errors[0])
-        for name in NUMERIC:
-            value = self.cfg[name]
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                    not math.isfinite(value) or value < 0:
-                raise SetupError(f'parameter {name} must be a finite number >= 0, got '
-                                 f'{value!r}')
-            self.cfg[name] = float(value)
-        if self.cfg['command_rate'] <= 0:
-            raise SetupError('parameter command_rate must be > 0 Hz')
-        if self.cfg['drive'] and self.cfg['duration'] <= 0:
-            raise SetupError('parameter duration must be > 0 s in drive mode')
-        if self.cfg['executor'] not in EXECUTORS:
-            raise SetupError(f'parameter executor must be one of {EXECUTORS}, got '
-                             f'{self.cfg["executor"]!r}')
-        for name in TOPIC_LISTS:
-            value = list(self.cfg[name])
-            if len(value) != 3 or not all(isinstance(v, str) and v for v in value):
-                raise SetupError(f'parameter {name} must list 3 topic names, got {value!r}')
-            self.cfg[name] = value
+        try:
+            self.cfg = check_parameters(self.cfg)
+        except ValueError as exc:
+            raise SetupError(str(exc)) from None
         self.run.mode = 'drive' if self.cfg['drive'] else 'passive'
 
     def _check_dependencies(self) -> None:
