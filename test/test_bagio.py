@@ -21,10 +21,9 @@ import pytest
 from rosbags.rosbag2 import Reader
 from rosbags.rosbag2.errors import ReaderError
 from rosbags.typesys import get_typestore, Stores
-import yaml
-
 from transelevator_ros.core import bagio
 from transelevator_ros.core.bagio import BagError, BagWriter, recover_bag
+import yaml
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 FLOAT64 = 'std_msgs/msg/Float64'
