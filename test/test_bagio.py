@@ -15,6 +15,7 @@
 """The validator's bags: written with mcap, read by rosbags, rebuilt after a cut (no ROS graph)."""
 
 import errno
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -141,3 +142,42 @@ def test_a_full_disk_fails_the_write_and_leaves_a_recoverable_bag(tmp_path, monk
     assert writer.file.stat().st_size == written
     counts = recover_bag(tmp_path / 'bag', tmp_path / 'recovered')
     assert 0 < counts['/joint_states'] <= 500
+
+
+def test_a_long_recording_is_split_into_files_that_rosbags_reads_as_one_bag(tmp_path):
+    writer = BagWriter(tmp_path / 'split', chunk_size=2048, max_file_size=50_000)
+    pot = writer.add_topic('/x/pot_voltage', FLOAT64)
+    for tick in range(20_000):
+        writer.write(pot, tick, float64(tick))
+    writer.close()
+    files = sorted(p.name for p in (tmp_path / 'split').glob('*.mcap'))
+    assert len(files) > 5 and 'split.mcap' in files and 'split_1.mcap' in files
+    counts, messages = read(tmp_path / 'split')
+    assert counts == {'/x/pot_voltage': 20_000}
+    assert [m.data for _, _, m in messages] == [float(k) for k in range(20_000)]
+    # killed while writing the last file: every earlier file, and the last one's chunks
+    last = max((tmp_path / 'split').glob('*.mcap'), key=lambda p: p.stat().st_mtime)
+    data = last.read_bytes()
+    (tmp_path / 'split' / 'metadata.yaml').unlink()
+    last.write_bytes(data[:len(data) // 2])
+    counts = recover_bag(tmp_path / 'split', tmp_path / 'recovered')
+    assert 20_000 - 50_000 // 43 < counts['/x/pot_voltage'] < 20_000
+    assert [m.data for _, _, m in read(tmp_path / 'recovered')[1]] == [
+        float(k) for k in range(counts['/x/pot_voltage'])]
+
+
+def test_the_bag_writers_memory_stays_bounded_over_many_files(tmp_path):
+    writer = BagWriter(tmp_path / 'long', chunk_size=1024, max_file_size=200_000)
+    pot = writer.add_topic('/x/pot_voltage', FLOAT64)
+    data = float64(1.0)
+    tracemalloc.start()
+    for tick in range(20_000):
+        writer.write(pot, tick, data)
+    before = tracemalloc.get_traced_memory()[0]
+    for tick in range(20_000, 120_000):
+        writer.write(pot, tick, data)
+    grown = tracemalloc.get_traced_memory()[0] - before
+    tracemalloc.stop()
+    writer.close()
+    assert len(writer.files) > 20
+    assert grown < 100_000, f'{grown} bytes more after 100k more messages'

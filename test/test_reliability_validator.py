@@ -20,9 +20,10 @@ The validator when its peers or its own process fail (issue 6, validator side).
   keeps everything received until then.
 - The validator is killed with SIGKILL mid-recording.  What rosbags guarantees then, tested
   here: nothing on close (there is no close), so the bag directory has no metadata.yaml and
-  the MCAP file no summary/footer, and rosbags refuses to open either.  The validator ends
-  the MCAP chunk every second, so the chunks on disk hold everything up to at most ~1 s
-  before the kill, and ``recover_bag`` rebuilds a readable bag from them.
+  the MCAP file no summary/footer, and rosbags refuses to open either.  The validator writes
+  MCAP chunks of 32 KiB straight to the OS, so the chunks on disk hold everything but the
+  last chunk (about 1 s of a 100 Hz simulator) before the kill, and ``recover_bag``
+  (mcap's StreamReader) rebuilds a readable bag from them.
 """
 
 import signal

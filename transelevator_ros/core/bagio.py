@@ -28,7 +28,7 @@ import io
 import os
 from pathlib import Path
 import struct
-from typing import Dict, Optional
+from typing import Dict, List, Optional
 
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Schema
@@ -39,6 +39,8 @@ import yaml
 
 CHUNK_SIZE = 32 * 1024
 """Bytes per MCAP chunk: the most a SIGKILL loses (about 1 s of the simulator at 100 Hz)."""
+MAX_FILE_SIZE = 64 * 1024 * 1024
+"""Bytes per bag file: bounds the MCAP writer's index (about 1 MB of memory per file)."""
 PROFILE = 'ros2'
 ROSBAG2_VERSION = 9
 
@@ -73,42 +75,82 @@ def _typestore():
     return get_typestore(Stores.ROS2_JAZZY)
 
 
+class _Span:
+    """Message count and time span of a part of the bag (a file, or all of it)."""
+
+    def __init__(self):
+        self.count = 0
+        self.first: Optional[int] = None
+        self.last: Optional[int] = None
+
+    def add(self, log_time: int) -> None:
+        self.count += 1
+        self.first = log_time if self.first is None else min(self.first, log_time)
+        self.last = log_time if self.last is None else max(self.last, log_time)
+
+    def times(self) -> Dict:
+        start = self.first if self.first is not None else 0
+        duration = self.last - self.first if self.first is not None else 0
+        return {'starting_time': {'nanoseconds_since_epoch': start},
+                'duration': {'nanoseconds': duration}}
+
+
 class BagWriter:
     """
     A new rosbag2 bag at ``path`` (a directory that must not exist), MCAP storage.
 
-    :param chunk_size: bytes per MCAP chunk (default :data:`CHUNK_SIZE`)
+    The bag is split into files of about ``max_file_size`` bytes (``<name>.mcap``, then
+    ``<name>_1.mcap``, ...; rosbag2's splitting), so the MCAP writer's index, which grows
+    with each chunk, stays bounded however long the recording.
 
+    :param chunk_size: bytes per MCAP chunk (default :data:`CHUNK_SIZE`)
+    :param max_file_size: bytes per file before the next one starts (default
+        :data:`MAX_FILE_SIZE`)
     :raises BagError: the directory exists or cannot be created
     """
 
-    def __init__(self, path, chunk_size: Optional[int] = None):
+    def __init__(self, path, chunk_size: Optional[int] = None,
+                 max_file_size: Optional[int] = None):
         self.path = Path(path)
         try:
             self.path.mkdir()
         except OSError as exc:
             raise BagError(f'bag {self.path}: cannot create ({exc.strerror})') from None
-        self.file = self.path / f'{self.path.name}.mcap'
-        self._stream = _WriteThrough(self.file)
-        self._writer = Writer(self._stream, chunk_size=chunk_size or CHUNK_SIZE,
-                              compression=CompressionType.NONE)
-        self._writer.start(profile=PROFILE, library='transelevator_ros')
+        self.chunk_size = chunk_size or CHUNK_SIZE
+        self.max_file_size = max_file_size or MAX_FILE_SIZE
         self._typestore = _typestore()
-        self._schemas: Dict[str, int] = {}
+        self._definitions: Dict[str, bytes] = {}
         self.topics: Dict[int, Dict[str, str]] = {}
         self.counts: Dict[int, int] = {}
-        self.first = None
-        self.last = None
+        self.span = _Span()
+        self.files: List[Dict] = []
         self.closed = False
+        self._open(f'{self.path.name}.mcap')
+
+    def _open(self, name: str) -> None:
+        self.file = self.path / name
+        self._file_span = _Span()
+        self._stream = _WriteThrough(self.file)
+        self._writer = Writer(self._stream, chunk_size=self.chunk_size,
+                              compression=CompressionType.NONE)
+        self._writer.start(profile=PROFILE, library='transelevator_ros')
+        self._schemas: Dict[str, int] = {}
+        for topic in self.topics.values():
+            self._register(topic['name'], topic['type'])
+
+    def _register(self, topic: str, msgtype: str) -> int:
+        if msgtype not in self._schemas:
+            self._schemas[msgtype] = self._writer.register_schema(
+                msgtype, 'ros2msg', self._definitions[msgtype])
+        return self._writer.register_channel(
+            topic, 'cdr', self._schemas[msgtype], {'offered_qos_profiles': '[]'})
 
     def add_topic(self, topic: str, msgtype: str) -> int:
         """Register a topic of ROS type ``msgtype`` (e.g. ``std_msgs/msg/Float64``)."""
-        if msgtype not in self._schemas:
+        if msgtype not in self._definitions:
             text, _ = self._typestore.generate_msgdef(msgtype, ros_version=2)
-            self._schemas[msgtype] = self._writer.register_schema(
-                msgtype, 'ros2msg', text.encode('utf-8'))
-        channel = self._writer.register_channel(
-            topic, 'cdr', self._schemas[msgtype], {'offered_qos_profiles': '[]'})
+            self._definitions[msgtype] = text.encode('utf-8')
+        channel = self._register(topic, msgtype)
         self.topics[channel] = {'name': topic, 'type': msgtype,
                                 'hash': self._typestore.hash_rihs01(msgtype)}
         self.counts[channel] = 0
@@ -118,21 +160,31 @@ class BagWriter:
         """Add one serialised (CDR) message, stamped ``log_time`` ns."""
         self._writer.add_message(channel, log_time, bytes(data), log_time)
         self.counts[channel] += 1
-        self.first = log_time if self.first is None else min(self.first, log_time)
-        self.last = log_time if self.last is None else max(self.last, log_time)
+        self.span.add(log_time)
+        self._file_span.add(log_time)
+        if self._stream.tell() >= self.max_file_size:
+            self._finish_file()
+            self._open(f'{self.path.name}_{len(self.files)}.mcap')
+
+    def _finish_file(self) -> None:
+        try:
+            self._writer.finish()
+        finally:
+            self._stream.close()
+        self.files.append({'path': self.file.name, **self._file_span.times(),
+                           'message_count': self._file_span.count})
 
     def metadata(self) -> Dict:
         """Return rosbag2's ``rosbag2_bagfile_information``, as rosbags writes it."""
-        start = self.first if self.first is not None else 0
-        duration = (self.last - self.first) if self.first is not None else 0
-        count = sum(self.counts.values())
+        files = self.files + ([] if self.closed else [
+            {'path': self.file.name, **self._file_span.times(),
+             'message_count': self._file_span.count}])
         return {
             'version': ROSBAG2_VERSION,
             'storage_identifier': 'mcap',
-            'relative_file_paths': [self.file.name],
-            'duration': {'nanoseconds': duration},
-            'starting_time': {'nanoseconds_since_epoch': start},
-            'message_count': count,
+            'relative_file_paths': [f['path'] for f in files],
+            **self.span.times(),
+            'message_count': self.span.count,
             'topics_with_message_count': [
                 {'topic_metadata': {'name': t['name'], 'type': t['type'],
                                     'serialization_format': 'cdr',
@@ -142,26 +194,24 @@ class BagWriter:
                 for channel, t in self.topics.items()],
             'compression_format': '',
             'compression_mode': '',
-            'files': [{'path': self.file.name, 'starting_time': {'nanoseconds_since_epoch': start},
-                       'duration': {'nanoseconds': duration}, 'message_count': count}],
+            'files': files,
             'custom_data': None,
             'ros_distro': 'jazzy',
         }
 
     def close(self) -> None:
-        """Write the MCAP summary and footer, then ``metadata.yaml``."""
+        """Write the last file's MCAP summary and footer, then ``metadata.yaml``."""
         if self.closed:
             return
-        self.closed = True
-        info = self.metadata()
-        text = yaml.safe_dump(info, sort_keys=False)
+        text = yaml.safe_dump(self.metadata(), sort_keys=False)
         try:
             self._writer.add_metadata('rosbag2', {'serialized_metadata': text.strip()})
-            self._writer.finish()
         finally:
-            self._stream.close()
+            self._finish_file()
+            self.closed = True
         temporary = self.path / '.metadata.yaml.tmp'
-        text = yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False)
+        text = yaml.safe_dump({'rosbag2_bagfile_information': self.metadata()},
+                              sort_keys=False)
         temporary.write_text(text, encoding='utf-8')
         os.replace(temporary, self.path / 'metadata.yaml')
 
@@ -172,40 +222,44 @@ class BagWriter:
             self._stream.close()
 
 
-def _mcap_file(damaged) -> Path:
+def _mcap_files(damaged) -> List[Path]:
     path = Path(damaged)
-    if path.is_dir():
-        files = sorted(path.glob('*.mcap'))
-        if not files:
-            raise BagError(f'{path}: no .mcap file to recover')
-        path = files[0]
-    return path
+    if not path.is_dir():
+        return [path]
+
+    def order(file: Path):
+        number = file.stem[len(path.name) + 1:] if file.stem.startswith(path.name + '_') \
+            else ''
+        return (int(number) if number.isdigit() else -1, file.name)
+    files = sorted(path.glob('*.mcap'), key=order)
+    if not files:
+        raise BagError(f'{path}: no .mcap file to recover')
+    return files
 
 
-def recover_bag(damaged, target) -> Dict[str, int]:
-    """
-    Rebuild a readable bag at ``target`` from the complete chunks of a killed recording.
+class _Recovery:
+    """The rebuilt bag, created at its first topic, topics keyed by (name, type)."""
 
-    ``damaged`` is a bag directory without ``metadata.yaml`` (or its ``.mcap``) left by a
-    SIGKILL: the MCAP file has no summary or footer, and its last chunk may be cut short.
-    Every message of every complete chunk is copied (read with ``mcap``'s StreamReader, which
-    raises where the file is cut: the end of what is recoverable).  Return the number of
-    messages recovered per topic.
+    def __init__(self, target):
+        self.target = target
+        self.out: Optional[BagWriter] = None
+        self.channels: Dict[tuple, int] = {}
+        self.counts: Dict[str, int] = {}
+        self.seen_channels = False
 
-    :raises BagError: not an MCAP file, or no complete chunk in it
-    """
-    path = _mcap_file(damaged)
-    try:
-        source = open(path, 'rb')
-    except OSError as exc:
-        raise BagError(f'{path}: cannot read ({exc.strerror})') from None
-    schemas: Dict[int, Schema] = {}
-    channels: Dict[int, Channel] = {}
-    out: Optional[BagWriter] = None
-    mapping: Dict[int, int] = {}
-    counts: Dict[str, int] = {}
-    try:
-        with source:
+    def channel(self, topic: str, msgtype: str) -> int:
+        if self.out is None:
+            self.out = BagWriter(self.target)
+        if (topic, msgtype) not in self.channels:
+            self.channels[(topic, msgtype)] = self.out.add_topic(topic, msgtype)
+            self.counts.setdefault(topic, 0)
+        return self.channels[(topic, msgtype)]
+
+    def copy(self, path: Path) -> bool:
+        """Copy the messages of one file's complete chunks; return False where it is cut."""
+        schemas: Dict[int, Schema] = {}
+        channels: Dict[int, Channel] = {}
+        with open(path, 'rb') as source:
             if source.read(len(MCAP0_MAGIC)) != MCAP0_MAGIC:
                 raise BagError(f'{path}: not an MCAP file')
             source.seek(0)
@@ -215,30 +269,52 @@ def recover_bag(damaged, target) -> Dict[str, int]:
                         schemas[record.id] = record
                     elif isinstance(record, Channel):
                         channels[record.id] = record
+                        self.seen_channels = True
                     elif isinstance(record, Message) and record.channel_id in channels:
-                        if out is None:
-                            out = BagWriter(target)
-                        if record.channel_id not in mapping:
-                            channel = channels[record.channel_id]
-                            mapping[record.channel_id] = out.add_topic(
-                                channel.topic, schemas[channel.schema_id].name)
-                            counts[channel.topic] = 0
-                        out.write(mapping[record.channel_id], record.log_time, record.data)
-                        counts[channels[record.channel_id].topic] += 1
+                        channel = channels[record.channel_id]
+                        self.write(channel.topic, schemas[channel.schema_id].name, record)
             except (McapError, struct.error, ValueError):
-                pass  # a record cut short or damaged: the recoverable part ends here
-        if out is None:
-            if not channels:
-                raise BagError(f'{path}: no complete chunk with channel definitions')
-            out = BagWriter(target)
-        for channel_id, channel in sorted(channels.items()):
-            if channel_id not in mapping:
-                mapping[channel_id] = out.add_topic(channel.topic,
-                                                    schemas[channel.schema_id].name)
-                counts[channel.topic] = 0
+                return False  # a record cut short or damaged: the recoverable part ends here
+            finally:
+                for channel in channels.values():  # topics without messages too
+                    self.channel(channel.topic, schemas[channel.schema_id].name)
+        return True
+
+    def write(self, topic: str, msgtype: str, record: Message) -> None:
+        channel = self.channel(topic, msgtype)
+        self.out.write(channel, record.log_time, record.data)
+        self.counts[topic] += 1
+
+
+def recover_bag(damaged, target) -> Dict[str, int]:
+    """
+    Rebuild a readable bag at ``target`` from the complete chunks of a killed recording.
+
+    ``damaged`` is a bag directory without ``metadata.yaml`` (or one ``.mcap`` file) left by
+    a SIGKILL: its last MCAP file has no summary or footer, and its last chunk may be cut
+    short.  Every message of every complete chunk of every file is copied (read with
+    ``mcap``'s StreamReader, which raises where a file is cut: the end of what is
+    recoverable).  Return the number of messages recovered per topic.
+
+    :raises BagError: not an MCAP file, or no complete chunk in it
+    """
+    files = _mcap_files(damaged)
+    recovery = _Recovery(target)
+    try:
+        for path in files:
+            try:
+                complete = recovery.copy(path)
+            except OSError as exc:
+                if isinstance(exc, BagError):
+                    raise
+                raise BagError(f'{path}: cannot read ({exc.strerror})') from None
+            if not complete:
+                break
+        if not recovery.seen_channels:
+            raise BagError(f'{files[0]}: no complete chunk with channel definitions')
     except BaseException:
-        if out is not None:
-            out.abort()
+        if recovery.out is not None:
+            recovery.out.abort()
         raise
-    out.close()
-    return counts
+    recovery.out.close()
+    return recovery.counts
