@@ -141,7 +141,7 @@ def run_one(executor, duration, publish_rate, workdir):
     cpu = (end_cpu.user + end_cpu.system - begin_cpu.user - begin_cpu.system) / wall * 100
     report = json.loads((out / 'report.json').read_text())
     losses = bag_losses(out / 'bag', publish_rate)
-    size = (out / 'bag' / 'bag.mcap').stat().st_size
+    size = sum(p.stat().st_size for p in (out / 'bag').glob('*.mcap'))  # split files
     received = sum(losses['counts'].values())
     return {
         'executor': executor,

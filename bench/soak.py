@@ -21,7 +21,7 @@ real time (real_time_factor 20 by default, /clock), random commands on all axes 
 passively on the simulated clock.  Reports non-finite values and bound violations seen on
 joint_states, the messages the simulator published (its /diagnostics count, read while
 paused) against the messages in the validator's bag, and the resident memory of both nodes at
-start and end.
+start, every tenth of the run and at the end.
 
 ``python bench/soak.py realtime [--wall-seconds 3600]``: physics 1000 Hz, publish 100 Hz,
 real time: drift of the simulated time (joint_states stamps are simulated time with /clock)
@@ -208,12 +208,16 @@ def soak_fast(args):
     run_wall = time.monotonic()
     first_stamp = watcher.stamps[-1] if watcher.stamps else 0.0
     sim_time = 0.0
+    samples = []  # (simulated s, sim_node MB, validator_node MB) every tenth of the run
     while sim_time < args.sim_seconds:
         executor.spin_once(timeout_sec=0.1)
         if watcher.stamps:
             sim_time = watcher.stamps[-1] - first_stamp
         if sim.poll() is not None or validator.poll() is not None:
             break
+        if sim_time >= len(samples) * args.sim_seconds / 10:
+            samples.append((round(sim_time, 1), round(rss_mb(sim), 1),
+                            round(rss_mb(validator), 1)))
     wall = time.monotonic() - run_wall
     paused = call_pause(node, executor, True) and paused
     rss_end = {'sim_node': rss_mb(sim), 'validator_node': rss_mb(validator)}
@@ -244,6 +248,11 @@ def soak_fast(args):
         'rss start MB': {k: round(v, 1) for k, v in rss_start.items()},
         'rss end MB': {k: round(v, 1) for k, v in rss_end.items()},
         'rss growth MB': {k: round(rss_end[k] - rss_start[k], 1) for k in rss_start},
+        'rss every tenth of the run (sim s, sim_node MB, validator_node MB)': samples,
+        'rss growth after the first tenth MB (bounded buffers full)': {
+            'sim_node': round(rss_end['sim_node'] - samples[1][1], 1),
+            'validator_node': round(rss_end['validator_node'] - samples[1][2], 1),
+        } if len(samples) > 1 else None,
         'validator report status': report.get('status'), 'exit codes': codes,
         'output': str(out),
     }

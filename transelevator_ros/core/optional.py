@@ -24,6 +24,7 @@ import importlib
 from typing import Iterable, List, Tuple
 
 FEATURES = {
+    'recording': (('rosbags', 'rosbags'),),
     'bag': (('mcap', 'mcap'), ('rosbags', 'rosbags'), ('yaml', 'PyYAML')),
     'figure': (('matplotlib', 'matplotlib'),),
     'bag_reference': (('rosbags', 'rosbags'),),
@@ -48,7 +49,8 @@ def missing(features: Iterable[str]) -> List[Tuple[str, str, str]]:
 
 
 def explain(feature: str, module: str, distribution: str) -> str:
-    """One line: what is missing, how to install it, how to do without."""
+    """Return one line: what is missing, how to install it, how to do without."""
+    without = f' (or {SWITCH[feature]})' if feature in SWITCH else ''
     return (f'the validator feature "{feature}" needs the Python package {distribution} '
-            f'(import {module}), which is not installed: pip install {distribution} (or '
-            f'{SWITCH[feature]})')
+            f'(import {module}), which is not installed: pip install {distribution}'
+            f'{without}')

@@ -52,7 +52,6 @@ import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -61,7 +60,6 @@ from std_srvs.srv import SetBool, Trigger
 from .qos import command_qos, record_qos
 from .validator_drive import PhasesMixin
 from ..core import optional, outdir
-from ..core.metrics import NS_PER_S
 from ..core.recording import CLOCK_MISMATCH_NS, Recording
 from ..core.reference import load_reference, Reference, ReferenceDataError
 from ..core.report import (
@@ -137,7 +135,8 @@ class ValidatorNode(PhasesMixin, Node):
         self.run.mode = 'drive' if self.cfg['drive'] else 'passive'
 
     def _check_dependencies(self) -> None:
-        features = [name for name, wanted in (('bag', self.cfg['write_bag']),
+        features = [name for name, wanted in (('recording', True),
+                                              ('bag', self.cfg['write_bag']),
                                               ('figure', self.cfg['write_figure'])) if wanted]
         reference = Path(str(self.cfg['reference'])).expanduser()
         if reference.is_dir() or reference.suffix in ('.mcap', '.db3'):
@@ -168,6 +167,8 @@ class ValidatorNode(PhasesMixin, Node):
             raise SetupError(f'topic or service names: {exc}') from None
 
     def _create_endpoints(self) -> None:
+        from ..core.cdr import Decoder
+        self.decode = Decoder()
         with_info = self.cfg['executor'] == 'single'
         topics = {'u': [self.resolve_topic_name(t) for t in self.cfg['command_topics']],
                   'y': [self.resolve_topic_name(t) for t in self.cfg['output_topics']],
@@ -240,7 +241,7 @@ class ValidatorNode(PhasesMixin, Node):
         now = self._receive(counter.topic, raw)
         if self.recording:
             self._first_message(now)
-            self.rec.on_command(k, now, sequence, deserialize_message(raw, Float64).data)
+            self.rec.on_command(k, now, sequence, self.decode.float64(raw))
 
     def _on_pot(self, k: int, raw: bytes, sequence: int) -> None:
         counter = self.rec.counters['y'][k]
@@ -248,8 +249,7 @@ class ValidatorNode(PhasesMixin, Node):
         now = self._receive(counter.topic, raw)
         if self.recording:
             self._first_message(now)
-            reason = self.rec.on_pot_voltage(k, now, sequence,
-                                             deserialize_message(raw, Float64).data)
+            reason = self.rec.on_pot_voltage(k, now, sequence, self.decode.float64(raw))
             if reason:
                 self._restart(counter.topic, reason)
 
@@ -259,10 +259,7 @@ class ValidatorNode(PhasesMixin, Node):
         now = self._receive(counter.topic, raw)
         if self.recording:
             self._first_message(now)
-            message = deserialize_message(raw, JointState)
-            stamp = message.header.stamp.sec * NS_PER_S + message.header.stamp.nanosec
-            reason = self.rec.on_joint_states(now, sequence, stamp, message.position,
-                                              message.velocity, message.effort)
+            reason = self.rec.on_joint_states(now, sequence, *self.decode.joint_state(raw))
             if reason:
                 self._restart(counter.topic, reason)
 
