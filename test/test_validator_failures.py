@@ -35,13 +35,15 @@ from transelevator_ros.nodes.qos import record_qos
 from transelevator_ros.nodes.validator_node import ValidatorNode
 
 TICKS = 300
+NAMESPACE = '/validator_failures'
+"""Away from any simulator in the test's DDS domain."""
 
 
 class Simulated:
     """Publishes ticks: a stamped joint_states and three pot_voltage messages each."""
 
     def __init__(self, context):
-        self.node = rclpy.create_node('fake_crane', context=context)
+        self.node = rclpy.create_node('fake_crane', namespace=NAMESPACE, context=context)
         self.pots = [self.node.create_publisher(Float64, f'{a}/pot_voltage', record_qos())
                      for a in 'xzy']
         self.joints = self.node.create_publisher(JointState, 'joint_states', record_qos())
@@ -62,7 +64,7 @@ def record(tmp_path, **overrides):
     params = {'output_dir': str(tmp_path / 'out'), 'duration': 0.0, 'startup_timeout': 60.0,
               **overrides}
     with ros_context() as context:
-        validator = ValidatorNode(context=context, parameter_overrides=[
+        validator = ValidatorNode(context=context, namespace=NAMESPACE, parameter_overrides=[
             Parameter(name, value=value) for name, value in params.items()])
         assert validator.setup_error is None, validator.setup_error
         crane = Simulated(context)
@@ -102,7 +104,7 @@ def test_a_full_disk_while_recording_keeps_scoring_and_says_the_bag_is_incomplet
     assert status == 2 and report['status'] == 'incomplete'
     assert 'No space left on device' in report['bag_error']
     assert any(item.startswith('bag: bag write failed') for item in report['missing'])
-    assert report['messages']['/joint_states']['received'] == TICKS
+    assert report['messages'][NAMESPACE + '/joint_states']['received'] == TICKS
     assert report['rmse_y'] is not None  # everything received is still scored
     assert not (tmp_path / 'out' / 'bag' / 'metadata.yaml').exists()
     monkeypatch.undo()  # the disk has space again
@@ -124,8 +126,8 @@ def test_a_figure_that_cannot_be_written_makes_the_run_incomplete(tmp_path, monk
 def test_with_bag_and_figure_written_the_same_recording_is_ok(tmp_path):
     status, report = record(tmp_path, max_rmse_y=0.0)
     # passive and nobody commanded: e_u is missing, so the run is incomplete for that alone
-    assert report['missing'] == [f'no messages on /{a}/voltage_cmd' for a in 'xzy']
+    assert report['missing'] == [f'no messages on {NAMESPACE}/{a}/voltage_cmd' for a in 'xzy']
     assert status == 2 and report['figure'] == str(tmp_path / 'out' / 'report.png')
     assert report['time_base'].startswith('simulator time')
-    assert report['messages']['/y/pot_voltage']['stamped_by_tick'] == TICKS
+    assert report['messages'][NAMESPACE + '/y/pot_voltage']['stamped_by_tick'] == TICKS
     assert report['final_values_y']['Y3']['recorded'] == pytest.approx(1.5)
