@@ -187,36 +187,69 @@ def test_a_trace_stays_bounded_and_keeps_the_first_and_latest_samples():
 
 
 def test_pot_samples_take_the_stamp_of_their_tick_whichever_arrives_first():
-    stamper = TickStamper(use_sequence=True, channels=1)
+    stamper = TickStamper(channels=1)
     out = []
     for tick in range(1, 60):  # samples before their tick, then after it
         if tick % 2:
-            out += stamper.on_sample(0, 10 ** 6 * tick + 7, tick, float(tick))
-            out += stamper.on_tick(10 ** 6 * tick + 5, tick, 10 ** 6 * tick)
+            out += stamper.on_sample(0, tick, float(tick))
+            out += stamper.on_tick(tick, 10 ** 6 * tick)
         else:
-            out += stamper.on_tick(10 ** 6 * tick + 5, tick, 10 ** 6 * tick)
-            out += stamper.on_sample(0, 10 ** 6 * tick + 7, tick, float(tick))
+            out += stamper.on_tick(tick, 10 ** 6 * tick)
+            out += stamper.on_sample(0, tick, float(tick))
     out += stamper.flush()
-    assert stamper.use_ticks and stamper.offset == 5
     assert out == [(0, 10 ** 6 * t, float(t)) for t in range(1, 60)]
+    assert stamper.by_tick == [59] and stamper.unstamped == [0]
 
 
 def test_a_sample_whose_tick_was_lost_is_counted_unstamped():
-    stamper = TickStamper(use_sequence=True, channels=1)
+    stamper = TickStamper(channels=1)
     for tick in range(1, 60):
         if tick != 30:
-            stamper.on_tick(tick, tick, tick)
-    assert stamper.on_sample(0, 99, 30, 1.0) == []
-    assert stamper.on_sample(0, 99, 31, 2.0) == [(0, 31, 2.0)]
-    assert stamper.unstamped == [1] and stamper.by_tick == [1]
+            stamper.on_tick(tick, tick)
+    assert stamper.on_sample(0, 30, 1.0) == []
+    assert stamper.on_sample(0, 31, 2.0) == [(0, 31, 2.0)]
+    assert stamper.on_sample(0, 99, 3.0) == []  # waits for its tick
+    assert stamper.flush() == []
+    assert stamper.unstamped == [2] and stamper.by_tick == [1]
+
+
+def feed_ticks(recording, ticks, offset):
+    """Joint states and pot voltages of ``ticks`` ticks, received ``offset(tick)`` ns late."""
+    for tick in range(1, ticks + 1):
+        stamp = tick * 10 ** 7
+        received = stamp + offset(tick)
+        recording.on_joint_states(received, tick, stamp, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3)
+        for k in range(3):
+            recording.on_pot_voltage(k, received + 1, tick, float(tick))
+
+
+def paper_like_recording():
+    refs = {'u': [constant_signal(f'r{k}', 0.0, 0) for k in range(3)],
+            'y': [constant_signal(f'q{k}', 0.0, 0) for k in range(3)]}
+    topics = {'u': ['/u1', '/u2', '/u3'], 'y': ['/y1', '/y2', '/y3'], 'joints': '/js'}
+    recording = Recording(refs, topics, use_sequence=True)
+    recording.start(0)
+    return recording
+
+
+def test_the_time_base_is_chosen_on_the_whole_recording_not_its_start():
+    # a second late for the first 60 ticks (a simulator catching up after a pause), then
+    # on time for 200: the ticks are kept, and scored exactly on the simulator's stamps
+    recording = paper_like_recording()
+    feed_ticks(recording, 260, lambda tick: S if tick <= 60 else 1000)
+    scores, end = recording.finish(None)
+    assert recording.use_ticks and recording.offset == 1000
+    assert end == 260 * 10 ** 7
+    expected = math.sqrt(sum(t * t * 10 ** 7 for t in range(1, 260)) / (259 * 10 ** 7))
+    assert scores.measures['y'].rmse == pytest.approx(math.sqrt(3) * expected, rel=1e-12)
 
 
 def test_clocks_that_differ_give_receive_times():
-    stamper = TickStamper(use_sequence=True, channels=1)
-    out = stamper.on_sample(0, 5 * S, 1, 1.0)
-    for tick in range(1, 51):
-        out += stamper.on_tick(5 * S + tick, tick, tick)
-    assert not stamper.use_ticks and out == [(0, 5 * S, 1.0)]
+    recording = paper_like_recording()
+    feed_ticks(recording, 100, lambda tick: 5 * S)
+    scores, end = recording.finish(None)
+    assert not recording.use_ticks and recording.offset == 5 * S
+    assert end == 100 * 10 ** 7 + 5 * S + 1  # the last receive time
 
 
 def test_the_recording_keeps_flat_memory_however_long_it_runs():

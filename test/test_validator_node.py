@@ -361,12 +361,16 @@ class Output:
 def test_the_bag_holds_every_message_the_simulator_published_and_survives_sigint(tmp_path):
     out = tmp_path / 'passive'
     validator = node_process('validator_node', '-p', f'output_dir:={out}', '-p',
-                             'duration:=300.0', '-p', 'startup_timeout:=60.0',
-                             stderr=None)
+                             'duration:=300.0', '-p', 'startup_timeout:=60.0')
+    output = Output(validator)
     with ros_context() as context:
         counter = Counter(context)
         try:
-            time.sleep(2.0)  # both recorders discover the graph before the simulator starts
+            output.wait_for('passive mode')  # its subscriptions exist
+            deadline = time.monotonic() + 60.0  # both recorders in the graph before the sim
+            while counter.node.count_subscribers('/joint_states') < 2 and \
+                    time.monotonic() < deadline:
+                time.sleep(0.05)
             simulator = start_sim('-p', 'publish_rate:=200.0')
             time.sleep(4.0)
             code, _, _ = stop_process(simulator)
@@ -376,8 +380,8 @@ def test_the_bag_holds_every_message_the_simulator_published_and_survives_sigint
             counter.close()
         published = dict(counter.highest)
     assert validator.poll() is None, 'the validator ended before SIGINT'
-    code, out_text, _ = stop_process(validator, signal.SIGINT, timeout=60)
-    assert code == 2, out_text  # passive, nobody commanded: e_u is missing
+    code = output.stop(signal.SIGINT)
+    assert code == 2, output.text()  # passive, nobody commanded: e_u is missing
     report = read_report(out)
     assert report['interrupted'] is True
     assert 'no messages on /x/voltage_cmd' in report['missing']

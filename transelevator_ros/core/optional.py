@@ -20,7 +20,7 @@ lacks one (a partial venv, a colcon workspace without rosdep) gets one line nami
 package and how to install it, and the run stops before it records anything.
 """
 
-import importlib
+import importlib.util
 from typing import Iterable, List, Tuple
 
 FEATURES = {
@@ -37,15 +37,15 @@ SWITCH = {'bag': 'write_bag:=false', 'figure': 'write_figure:=false',
 
 
 def missing(features: Iterable[str]) -> List[Tuple[str, str, str]]:
-    """(feature, import name, distribution) of every package that does not import."""
-    found = []
-    for feature in features:
-        for module, distribution in FEATURES[feature]:
-            try:
-                importlib.import_module(module)
-            except ImportError:
-                found.append((feature, module, distribution))
-    return found
+    """
+    Return (feature, import name, distribution) of every package that is not installed.
+
+    Found without importing (a start that stays quick: matplotlib is imported only when a
+    figure is drawn).
+    """
+    return [(feature, module, distribution) for feature in features
+            for module, distribution in FEATURES[feature]
+            if importlib.util.find_spec(module) is None]
 
 
 def explain(feature: str, module: str, distribution: str) -> str:

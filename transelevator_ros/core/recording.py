@@ -29,9 +29,9 @@ stamped topics is a change in the node only):
   a potentiometer sample (std_msgs/Float64, no header) the stamp of the ``joint_states``
   message of the same simulator tick, matched by publication sequence number
   (:class:`TickStamper`), or its receive time when there are no sequence numbers or the
-  clocks differ (decided on the first :data:`DECIDE_AFTER` ``joint_states``).  A
-  potentiometer sample whose tick never arrives is counted ``unstamped`` and left out (the
-  zero-order hold bridges it, as it bridges a lost message).
+  clocks differ (both are scored as the samples come; :meth:`Recording.finish` chooses).
+  A potentiometer sample whose tick never arrives is counted ``unstamped`` and left out of
+  the tick time base (the zero-order hold bridges it, as it bridges a lost message).
 """
 
 from collections import deque
@@ -45,8 +45,6 @@ from .scoring import Scores, StreamingScorer
 
 CLOCK_MISMATCH_NS = NS_PER_S // 2
 """|receive time - joint_states stamp| above this (median) means the clocks differ."""
-DECIDE_AFTER = 50
-"""joint_states messages whose clock offsets decide the time base."""
 KEEP_TICKS = 4096
 """Recent (sequence, stamp) pairs of joint_states kept to stamp potentiometer samples."""
 TRACE_POINTS = 2048
@@ -146,13 +144,10 @@ class TickStamper:
 
     The simulator publishes one message per output topic per tick, so the n-th message of
     each of its writers belongs to the same tick (as :func:`metrics.stamps_by_sequence`).
+    A sample waits (bounded) until its tick arrives; one whose tick was lost is unstamped.
     """
 
-    def __init__(self, use_sequence: bool, channels: int = 3):
-        self.use_sequence = use_sequence
-        self.use_ticks: Optional[bool] = None if use_sequence else False
-        self.offsets: List[int] = []
-        self.offset: Optional[int] = None
+    def __init__(self, channels: int = 3):
         self._ticks: Dict[int, int] = {}
         self._order: deque = deque()
         self._last_tick = 0
@@ -160,47 +155,35 @@ class TickStamper:
         self.unstamped = [0] * channels
         self.by_tick = [0] * channels
 
-    def _decide(self) -> None:
-        if self.offsets:
-            self.offset = int(np.median(self.offsets))
-        self.use_ticks = bool(self._ticks) and self.offset is not None and \
-            abs(self.offset) <= CLOCK_MISMATCH_NS
+    @property
+    def ticks_seen(self) -> bool:
+        """Whether any joint_states with a sequence number arrived."""
+        return self._last_tick > 0
 
-    def on_tick(self, received: int, sequence: int, stamp: int) -> List[Tuple[int, int, float]]:
+    def on_tick(self, sequence: int, stamp: int) -> List[Tuple[int, int, float]]:
         """Take a joint_states tick; return the (channel, stamp, value) samples it releases."""
-        if len(self.offsets) < DECIDE_AFTER:
-            self.offsets.append(received - stamp)
         if sequence > 0:
             self._ticks[sequence] = stamp
             self._order.append(sequence)
             self._last_tick = sequence
             if len(self._order) > KEEP_TICKS:
                 del self._ticks[self._order.popleft()]
-        if self.use_ticks is None and len(self.offsets) >= DECIDE_AFTER:
-            self._decide()
         return self._release()
 
-    def on_sample(self, k: int, received: int, sequence: int, value: float
-                  ) -> List[Tuple[int, int, float]]:
+    def on_sample(self, k: int, sequence: int, value: float) -> List[Tuple[int, int, float]]:
         """Take a potentiometer sample; return the samples now stamped."""
-        if self.use_ticks is False:
-            return [(k, received, value)]
         if len(self._pending[k]) >= KEEP_TICKS:
             self._pending[k].popleft()
             self.unstamped[k] += 1
-        self._pending[k].append((sequence, received, value))
-        return self._release() if self.use_ticks else []
+        self._pending[k].append((sequence, value))
+        return self._release()
 
     def _release(self) -> List[Tuple[int, int, float]]:
         out = []
-        if self.use_ticks is None:
-            return out
         for k, queue in enumerate(self._pending):
             while queue:
-                sequence, received, value = queue[0]
-                if not self.use_ticks:
-                    out.append((k, received, value))
-                elif sequence in self._ticks:
+                sequence, value = queue[0]
+                if sequence in self._ticks:
                     out.append((k, self._ticks[sequence], value))
                     self.by_tick[k] += 1
                 elif sequence > self._last_tick:
@@ -211,9 +194,7 @@ class TickStamper:
         return out
 
     def flush(self) -> List[Tuple[int, int, float]]:
-        """At the end: decide if still undecided; what never met its tick is unstamped."""
-        if self.use_ticks is None:
-            self._decide()
+        """At the end: release what can be; what never met its tick is unstamped."""
         out = self._release()
         for k, queue in enumerate(self._pending):
             self.unstamped[k] += len(queue)
@@ -221,9 +202,30 @@ class TickStamper:
         return out
 
 
+class TimeBase:
+    """Eq. 52 and the figure's traces on one time base (receive times, or simulator ticks)."""
+
+    def __init__(self, references: Dict[str, Sequence[Signal]], topics: Dict):
+        self.scorer = StreamingScorer(references, {key: topics[key] for key in ('u', 'y')})
+        self.traces = {key: [Trace() for _ in range(3)] for key in ('u', 'y')}
+        self.last = {key: [None] * 3 for key in ('u', 'y')}
+
+    def add(self, key: str, k: int, stamp: int, value: float) -> None:
+        """Feed a sample of group ``key`` ('u' or 'y'), channel ``k``."""
+        self.scorer.add(key, k, stamp, value)
+        self.traces[key][k].add(stamp, value)
+        self.last[key][k] = int(stamp)
+
+
 class Recording:
     """
     One run's recording: counters, stamping, streaming eq. 52, figure traces.
+
+    Two time bases run side by side while the samples stream (the choice needs the whole
+    recording, as it did when the recording was kept in memory): receive times, and, with
+    publication sequence numbers, simulator ticks.  :meth:`finish` keeps the ticks when the
+    median of ``receive time - joint_states stamp`` over the recording (from a bounded,
+    decimated sample of it) is within :data:`CLOCK_MISMATCH_NS`.
 
     :param references: {'u': 3 input signals, 'y': 3 output signals} of the reference,
         stamps from its origin (moved onto the run by :meth:`start`)
@@ -234,6 +236,7 @@ class Recording:
     def __init__(self, references: Dict[str, Sequence[Signal]], topics: Dict,
                  use_sequence: bool):
         self._references = references
+        self._topics = topics
         self.counters = {'u': [TopicCounter(t, f'U{k + 1}') for k, t in enumerate(topics['u'])],
                          'y': [TopicCounter(t, f'Y{k + 1}') for k, t in enumerate(topics['y'])],
                          'joints': TopicCounter(topics['joints'], 'joint_states')}
@@ -244,13 +247,19 @@ class Recording:
         """Start the recording afresh (received totals stay)."""
         for counter in self.all_counters():
             counter.clear()
-        topics = {key: [c.topic for c in self.counters[key]] for key in ('u', 'y')}
-        self.scorer = StreamingScorer(self._references, topics)
-        self.stamper = TickStamper(self.use_sequence)
-        self.traces = {key: [Trace() for _ in range(3)] for key in ('u', 'y')}
+        self.receive = TimeBase(self._references, self._topics)
+        self.ticks = TimeBase(self._references, self._topics) if self.use_sequence else None
+        self.stamper = TickStamper()
+        self.offsets = Trace()
+        self.offset: Optional[int] = None
+        self.use_ticks = False
+        self.chosen = self.receive
         self.states = Trace(width=9)
         self.last_state_stamp: Optional[int] = None
         self.t0: Optional[int] = None
+
+    def _bases(self) -> List[TimeBase]:
+        return [self.receive] + ([self.ticks] if self.ticks is not None else [])
 
     def all_counters(self) -> List[TopicCounter]:
         """Counters of the commands, the outputs and joint_states."""
@@ -259,20 +268,29 @@ class Recording:
     def start(self, t0: int, duration_ns: int = 0) -> None:
         """Fix the run's time origin (the reference's t = 0) and the recording's duration."""
         self.t0 = int(t0)
-        self.scorer.start(self.t0, duration_ns)
+        for base in self._bases():
+            base.scorer.start(self.t0, duration_ns)
+
+    @property
+    def scorer(self) -> StreamingScorer:
+        """Return the eq. 52 of the chosen time base (receive times until :meth:`finish`)."""
+        return self.chosen.scorer
+
+    @property
+    def traces(self) -> Dict[str, List[Trace]]:
+        """Return the figure's traces on the chosen time base."""
+        return self.chosen.traces
 
     # --- samples on the run's clock -------------------------------------------------------
     def add_input(self, k: int, stamp: int, value: float) -> None:
         """Take an applied input U_k+1, valid from ``stamp`` on."""
-        self.scorer.add('u', k, stamp, value)
-        self.traces['u'][k].add(stamp, value)
-        self.counters['u'][k].last_stamp = int(stamp)
+        for base in self._bases():
+            base.add('u', k, stamp, value)
 
     def add_output(self, k: int, stamp: int, value: float) -> None:
-        """Take an output sample Y_k+1 at ``stamp``."""
-        self.scorer.add('y', k, stamp, value)
-        self.traces['y'][k].add(stamp, value)
-        self.counters['y'][k].last_stamp = int(stamp)
+        """Take an output sample Y_k+1 at ``stamp`` (already on the run's clock)."""
+        for base in self._bases():
+            base.add('y', k, stamp, value)
 
     def add_state(self, stamp: int, position, velocity, effort) -> None:
         """Take a true-state sample (joint_states) for the figure."""
@@ -297,7 +315,9 @@ class Recording:
         if reason:
             return reason
         counter.recorded(sequence)
-        self._feed(self.stamper.on_sample(k, received, sequence, value))
+        self.receive.add('y', k, received, value)
+        if self.ticks is not None and sequence > 0:
+            self._feed_ticks(self.stamper.on_sample(k, sequence, value))
         return None
 
     def on_joint_states(self, received: int, sequence: int, stamp: int, position, velocity,
@@ -312,24 +332,39 @@ class Recording:
             return reason
         counter.recorded(sequence)
         self.add_state(stamp, position, velocity, effort)
-        self._feed(self.stamper.on_tick(received, sequence, stamp))
+        self.offsets.add(stamp, received - stamp)
+        if self.ticks is not None:
+            self._feed_ticks(self.stamper.on_tick(sequence, stamp))
         return None
 
-    def _feed(self, samples) -> None:
+    def _feed_ticks(self, samples) -> None:
         for k, stamp, value in samples:
-            self.add_output(k, stamp, value)
+            self.ticks.add('y', k, stamp, value)
 
     # --- the end ---------------------------------------------------------------------------
-    def finish(self, end: Optional[int]) -> Tuple[Optional[Scores], Optional[int]]:
-        """
-        Stamp what waits, then score up to ``end`` (None: the last output sample).
-
-        Return (scores or None when no output was recorded, the end used).
-        """
-        self._feed(self.stamper.flush())
+    def _choose(self) -> None:
+        if self.ticks is not None:
+            self._feed_ticks(self.stamper.flush())
+        _, offsets = self.offsets.arrays()
+        if offsets.size:
+            self.offset = int(np.median(offsets[:, 0]))
+        self.use_ticks = self.ticks is not None and self.stamper.ticks_seen and \
+            self.offset is not None and abs(self.offset) <= CLOCK_MISMATCH_NS
+        self.chosen = self.ticks if self.use_ticks else self.receive
+        for key in ('u', 'y'):
+            for k, counter in enumerate(self.counters[key]):
+                counter.last_stamp = self.chosen.last[key][k]
         for k, counter in enumerate(self.counters['y']):
             counter.stamped_by_tick = self.stamper.by_tick[k]
             counter.unstamped = self.stamper.unstamped[k]
+
+    def finish(self, end: Optional[int]) -> Tuple[Optional[Scores], Optional[int]]:
+        """
+        Choose the time base, then score up to ``end`` (None: the last output sample).
+
+        Return (scores or None when no output was recorded, the end used).
+        """
+        self._choose()
         outputs = [c.last_stamp for c in self.counters['y'] if c.last_stamp is not None]
         if self.t0 is None or not outputs:
             return None, end

@@ -77,16 +77,15 @@ def base_report(cfg: Dict, reference: Reference, recording: Recording, run: RunF
 
 
 def _time_base(report: Dict, recording: Recording) -> None:
-    stamper = recording.stamper
-    if stamper.offset is not None:
-        report['clock_offset_ns'] = stamper.offset
-        if abs(stamper.offset) > CLOCK_MISMATCH_NS:
+    if recording.offset is not None:
+        report['clock_offset_ns'] = recording.offset
+        if abs(recording.offset) > CLOCK_MISMATCH_NS:
             report['warnings'].append(
                 f'joint_states stamps differ from the validator clock by '
-                f'{stamper.offset / 1e9:.3f} s (run the validator with use_sim_time when the '
+                f'{recording.offset / 1e9:.3f} s (run the validator with use_sim_time when the '
                 'simulator publishes /clock): receive times used for all signals, states not '
                 'plotted')
-    if stamper.use_ticks:
+    if recording.use_ticks:
         report['time_base'] = ('simulator time: joint_states stamps; pot_voltage samples get '
                                'the stamp of the joint_states message with the same '
                                'publication sequence number; commands: receive time on the '
