@@ -372,7 +372,9 @@ def test_the_bag_holds_every_message_the_simulator_published_and_survives_sigint
                     time.monotonic() < deadline:
                 time.sleep(0.05)
             simulator = start_sim('-p', 'publish_rate:=200.0')
-            time.sleep(4.0)
+            deadline = time.monotonic() + 120.0  # some hundreds of ticks, whatever the load
+            while min(counter.highest.values()) <= 600 and time.monotonic() < deadline:
+                time.sleep(0.05)
             code, _, _ = stop_process(simulator)
             assert code == 0
             assert counter.wait_quiet()
