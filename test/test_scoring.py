@@ -81,8 +81,9 @@ def test_a_held_channel_integrates_each_interval_and_holds_to_the_end():
     channel = HeldChannel('y', constant_signal('r', 1.0, 0))
     for t, v in ((0, 0.0), (S, 2.0), (2 * S, 1.0)):
         channel.add(t, v)
-    assert channel.integral_to(3 * S) == pytest.approx(2.0, rel=1e-15)
-    assert channel.integral_to(S // 2) == pytest.approx(0.5, rel=1e-15)
+    assert channel.integral(0, 3 * S) == pytest.approx(2.0, rel=1e-15)
+    assert channel.integral(0, S // 2) == pytest.approx(0.5, rel=1e-15)
+    assert channel.integral(S // 2, 3 * S) == pytest.approx(1.5, rel=1e-15)
     assert channel.value_at(S + 1) == 2.0 and channel.value_at(10 * S) == 1.0
 
 
@@ -90,7 +91,7 @@ def test_nothing_is_integrated_beyond_the_horizon():
     channel = HeldChannel('y', constant_signal('r', 0.0, 0), horizon=2 * S)
     for t in range(5):
         channel.add(t * S, 1.0)
-    assert channel.integral_to(4 * S) == pytest.approx(2.0, rel=1e-15)
+    assert channel.integral(0, 4 * S) == pytest.approx(2.0, rel=1e-15)
 
 
 def test_a_non_finite_sample_makes_its_group_unscorable_naming_the_topic():
@@ -107,9 +108,25 @@ def test_reading_before_the_kept_history_is_refused_not_guessed():
     channel = HeldChannel('/y1', constant_signal('r', 0.0, 0), history=10)
     for t in range(100):
         channel.add(t * S, float(t))
-    assert channel.integral_to(95 * S) == pytest.approx(sum(k * k for k in range(95)))
+    assert channel.integral(95 * S, 100 * S) == pytest.approx(
+        sum(k * k for k in range(95, 100)), rel=1e-15)
     with pytest.raises(ValidationError, match=r'^/y1: 5000000000 ns is before the oldest'):
-        channel.integral_to(5 * S)
+        channel.integral(5 * S, 6 * S)
+
+
+def test_a_short_window_after_a_long_lead_in_keeps_every_digit():
+    # y3: r = 5 for 2442 ns, then 0.015625; m = 0 throughout.  y2 starts at 2792 ns, so the
+    # window is [2792, 2812] ns: e_y3 = 0.015625 exactly, not a difference of two totals
+    refs = [constant_signal('r1', 0.0, 0), constant_signal('r2', 0.0, 0),
+            make_signal('r3', [0, 2442, 2812], [5.0, 0.015625, 0.0])]
+    meas = [make_signal('m1', [0], [0.0]), make_signal('m2', [2792, 2812], [1.0, 0.0]),
+            make_signal('m3', [0], [0.0])]
+    scorer = StreamingScorer({'y': refs}, {'y': ['m1', 'm2', 'm3']})
+    scorer.start(0)
+    stream(scorer, 'y', meas, order=[0, 1, 1, 2])
+    result = scorer.finish(2812)
+    assert result.window == Window(2792, 2812)
+    assert result.measures['y'].per_channel == (0.0, 1.0, 0.015625)
 
 
 def test_samples_before_the_time_origin_wait_and_count_from_it():

@@ -25,17 +25,18 @@ own sample order (no merge of the channels' streams is needed).  The window ``[s
 the batch computation would choose is only known at the end (``start`` is the latest first
 sample of all recorded signals, ``end`` the end of the recording), so each channel remembers
 
-- ``F_i`` at the latest candidate for ``start`` (recorded when the candidate rises: when a
-  channel's first sample comes later than every earlier one), and
-- a bounded history of its last :data:`HISTORY` breakpoints (stamp, cumulative integral,
-  value), from which ``F_i(end)`` and ``m_i(end)`` are read for an ``end`` a little in the
-  past (samples received after the end of the recording was decided).
+- the integral from the latest candidate for ``start`` on (re-marked when the candidate
+  rises: when a channel's first sample comes later than every earlier one), and
+- a bounded history of its last :data:`HISTORY` breakpoints (stamp, value), from which the
+  integral and ``m_i(end)`` are recomputed piece by piece for a window whose ends lie a
+  little in the past (samples received after the end of the recording was decided).
 
-The window integral is ``F_i(end) - F_i(start)``; nothing is integrated beyond a known
-``horizon`` (the end of the reference's time series or of the recording's duration).  Sums
-use Neumaier compensation, so a 1 h recording at 1 kHz loses no digits to rounding.
+Nothing is integrated beyond a known ``horizon`` (the end of the reference's time series or
+of the recording's duration).  Sums use Neumaier compensation, so a 1 h recording at 1 kHz
+loses no digits to rounding.
 """
 
+from array import array
 import bisect
 from collections import deque
 import math
@@ -71,9 +72,35 @@ class _Sum:
         return self.total + self.compensation
 
 
+class _Ring:
+    """The last ``size`` breakpoints (stamp, value) of a channel, in flat arrays."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self.stamps = array('q', bytes(8 * size))
+        self.values = array('d', bytes(8 * size))
+        self.written = 0
+
+    def append(self, stamp: int, value: float) -> None:
+        row = self.written % self.size
+        self.stamps[row], self.values[row] = stamp, value
+        self.written += 1
+
+    def ordered(self):
+        """Return (stamps, values), oldest first."""
+        if self.written <= self.size:
+            return self.stamps[:self.written], self.values[:self.written]
+        row = self.written % self.size
+        return (self.stamps[row:] + self.stamps[:row], self.values[row:] + self.values[:row])
+
+
 class HeldChannel:
     """
     One channel of eq. 52, fed sample by sample: ``integral (r(t) - m(t))^2 dt``.
+
+    The integral is accumulated from a marked time on (the window's start, see
+    :meth:`mark`), never as a difference of two running totals, so a short window after a
+    long lead-in keeps every digit.
 
     :param topic: names the channel in messages
     :param reference: the reference signal ``r`` (stamps int ns, already on the run's clock)
@@ -92,12 +119,10 @@ class HeldChannel:
         self.count = 0
         self.reordered = 0
         self.error: Optional[str] = None
-        self._sum = _Sum()
-        self._history: deque = deque(maxlen=history)
+        self._history = _Ring(history)
         self._mark: Optional[int] = None
-        self._mark_integral: Optional[float] = None
+        self._since: Optional[_Sum] = None
 
-    # --- the integral of one held piece -----------------------------------------------------
     def _piece(self, a: int, b: int, value: float) -> float:
         """Exact integral over [a, b) of (r - value)^2, r held between its samples (V^2 s)."""
         if self.horizon is not None:
@@ -117,7 +142,6 @@ class HeldChannel:
             row += 1
         return total
 
-    # --- feeding ----------------------------------------------------------------------------
     def add(self, stamp: int, value: float) -> None:
         """Append a sample; stamps must not decrease (a smaller one is taken as the last)."""
         if self.error is not None:
@@ -130,63 +154,71 @@ class HeldChannel:
         stamp = int(stamp)
         if self.last is None:
             self.first = self.last = stamp
-            self.value = value
-            self.count = 1
-            self._history.append((stamp, 0.0, value))
-            return
-        if stamp < self.last:
+        elif stamp < self.last:
             self.reordered += 1
             stamp = self.last
-        if self._mark is not None and self._mark_integral is None and stamp >= self._mark:
-            self._mark_integral = self._sum.value + self._piece(self.last, self._mark,
-                                                                self.value)
-        self._sum.add(self._piece(self.last, stamp, self.value))
+        elif self._since is not None:
+            self._since.add(self._piece(self.last, stamp, self.value))
+        elif self._mark is not None and stamp >= self._mark:
+            self._since = _Sum()
+            self._since.add(self._piece(self._mark, stamp, self.value))
         self.last = stamp
         self.value = value
         self.count += 1
-        self._history.append((stamp, self._sum.value, value))
+        self._history.append(stamp, value)
 
-    # --- reading ----------------------------------------------------------------------------
-    def _entry(self, t: int) -> Tuple[int, float, float]:
-        """Return the last breakpoint at or before ``t``."""
-        stamps = [entry[0] for entry in self._history]
-        row = bisect.bisect_right(stamps, t) - 1
+    def integral(self, a: int, b: int) -> float:
+        """``integral_a^b (r - m)^2 dt`` from the kept breakpoints, ``first <= a <= b``."""
+        if self.first is None or a < self.first:
+            msg = f'{self.topic}: undefined at {a} ns, before its first sample'
+            raise ValidationError(msg) from None
+        if a >= self.last:
+            return self._piece(a, b, self.value)
+        stamps, values = self._history.ordered()
+        row = bisect.bisect_right(stamps, a) - 1
         if row < 0:
-            msg = (f'{self.topic}: {t} ns is before the oldest of the last '
-                   f'{len(self._history)} samples kept ({stamps[0]} ns)')
+            msg = (f'{self.topic}: {a} ns is before the oldest of the last {len(stamps)} '
+                   f'samples kept ({stamps[0]} ns)')
             raise ValidationError(msg) from None
-        return self._history[row]
-
-    def integral_to(self, t: int) -> float:
-        """``integral_first^t (r - m)^2 dt`` for ``t`` at or after the first sample (V^2 s)."""
-        if self.first is None or t < self.first:
-            msg = f'{self.topic}: undefined at {t} ns, before its first sample'
-            raise ValidationError(msg) from None
-        if t >= self.last:
-            return self._sum.value + self._piece(self.last, t, self.value)
-        stamp, cumulative, value = self._entry(t)
-        return cumulative + self._piece(stamp, t, value)
+        total = _Sum()
+        while a < b:
+            upper = min(b, stamps[row + 1]) if row + 1 < len(stamps) else b
+            total.add(self._piece(a, upper, values[row]))
+            a = max(a, upper)
+            row += 1
+        return total.value
 
     def value_at(self, t: int) -> float:
         """Return the held value ``m(t)``."""
         if self.last is not None and t >= self.last:
             return self.value
-        return self._entry(t)[2]
+        stamps, values = self._history.ordered()
+        row = bisect.bisect_right(stamps, t) - 1
+        if row < 0:
+            msg = f'{self.topic}: {t} ns is before the oldest of the samples kept'
+            raise ValidationError(msg) from None
+        return values[row]
 
     def mark(self, t: int) -> None:
-        """Remember ``integral_to(t)``: now if the samples reached ``t``, else when they do."""
-        self._mark, self._mark_integral = t, None
-        if self.last is not None and self.last >= t:
+        """Accumulate from ``t`` on (``t`` at or after the first sample)."""
+        self._mark, self._since = t, None
+        if self.last is not None and self.last > t:
             try:
-                self._mark_integral = self.integral_to(t)
+                self._since = _Sum()
+                self._since.add(self.integral(t, self.last))
             except ValidationError:
-                pass  # marked_integral raises it again, at the end
+                self._since = None  # window_integral says so at the end
 
-    def marked_integral(self, t: int) -> float:
-        """Return ``integral_to(t)`` for the marked ``t`` (held beyond the last sample)."""
-        if self._mark == t and self._mark_integral is not None:
-            return self._mark_integral
-        return self.integral_to(t)
+    def window_integral(self, start: int, end: int) -> float:
+        """``integral_start^end (r - m)^2 dt`` for the marked ``start`` (V^2 s)."""
+        try:
+            return self.integral(start, end)
+        except ValidationError:
+            if self._mark != start or self._since is None:
+                raise
+        if end >= self.last:
+            return self._since.value + self._piece(self.last, end, self.value)
+        return self._since.value - self.integral(end, self.last)
 
 
 class Scores(NamedTuple):
@@ -284,8 +316,7 @@ class StreamingScorer:
         for channel in group:
             if channel.error is not None:
                 raise ValidationError(channel.error)
-            integrals.append(channel.integral_to(window.end)
-                             - channel.marked_integral(window.start))
+            integrals.append(channel.window_integral(window.start, window.end))
         duration = window.duration
         references = self.references[key]
         finals = []
