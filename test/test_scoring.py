@@ -249,11 +249,11 @@ def paper_like_recording():
     return recording
 
 
-def test_the_time_base_is_chosen_on_the_whole_recording_not_its_start():
-    # a second late for the first 60 ticks (a simulator catching up after a pause), then
-    # on time for 200: the ticks are kept, and scored exactly on the simulator's stamps
+def test_a_validator_that_falls_behind_is_not_taken_for_a_clock_difference():
+    # on time for the first 20 ticks, then 0.6 s behind (a backlog under load): the ticks are
+    # kept (the least-delayed messages give the offset), scored exactly on their stamps
     recording = paper_like_recording()
-    feed_ticks(recording, 260, lambda tick: S if tick <= 60 else 1000)
+    feed_ticks(recording, 260, lambda tick: 1000 if tick <= 20 else 6 * S // 10)
     scores, end = recording.finish(None)
     assert recording.use_ticks and recording.offset == 1000
     assert end == 260 * 10 ** 7
@@ -262,11 +262,12 @@ def test_the_time_base_is_chosen_on_the_whole_recording_not_its_start():
 
 
 def test_clocks_that_differ_give_receive_times():
+    # a validator on another clock (wall time against simulated time, say)
     recording = paper_like_recording()
-    feed_ticks(recording, 100, lambda tick: 5 * S)
+    feed_ticks(recording, 100, lambda tick: 60 * S)
     scores, end = recording.finish(None)
-    assert not recording.use_ticks and recording.offset == 5 * S
-    assert end == 100 * 10 ** 7 + 5 * S + 1  # the last receive time
+    assert not recording.use_ticks and recording.offset == 60 * S
+    assert end == 100 * 10 ** 7 + 60 * S + 1  # the last receive time
 
 
 def test_the_recording_keeps_flat_memory_however_long_it_runs():

@@ -43,8 +43,13 @@ import numpy as np
 from .metrics import NS_PER_S, Signal
 from .scoring import Scores, StreamingScorer
 
-CLOCK_MISMATCH_NS = NS_PER_S // 2
-"""|receive time - joint_states stamp| above this (median) means the clocks differ."""
+CLOCK_MISMATCH_NS = 5 * NS_PER_S
+"""|receive time - joint_states stamp| above this (least-delayed messages) means the clocks
+differ: the validator on wall time while the simulator stamps simulated time, say (decades
+apart), not a validator that falls behind under load (a lag of a fraction of a second)."""
+OFFSET_PERCENTILE = 5
+"""Percentile of ``receive time - stamp`` taken as the clock offset: the least-delayed
+messages, so that a backlog in the validator's queue does not count as a clock difference."""
 KEEP_TICKS = 4096
 """Recent (sequence, stamp) pairs of joint_states kept to stamp potentiometer samples."""
 TRACE_POINTS = 2048
@@ -224,8 +229,9 @@ class Recording:
     Two time bases run side by side while the samples stream (the choice needs the whole
     recording, as it did when the recording was kept in memory): receive times, and, with
     publication sequence numbers, simulator ticks.  :meth:`finish` keeps the ticks when the
-    median of ``receive time - joint_states stamp`` over the recording (from a bounded,
-    decimated sample of it) is within :data:`CLOCK_MISMATCH_NS`.
+    clock offset, the :data:`OFFSET_PERCENTILE` th percentile of ``receive time -
+    joint_states stamp`` over the recording (from a bounded, decimated sample of it), is
+    within :data:`CLOCK_MISMATCH_NS`.
 
     :param references: {'u': 3 input signals, 'y': 3 output signals} of the reference,
         stamps from its origin (moved onto the run by :meth:`start`)
@@ -347,7 +353,7 @@ class Recording:
             self._feed_ticks(self.stamper.flush())
         _, offsets = self.offsets.arrays()
         if offsets.size:
-            self.offset = int(np.median(offsets[:, 0]))
+            self.offset = int(np.percentile(offsets[:, 0], OFFSET_PERCENTILE))
         self.use_ticks = self.ticks is not None and self.stamper.ticks_seen and \
             self.offset is not None and abs(self.offset) <= CLOCK_MISMATCH_NS
         self.chosen = self.ticks if self.use_ticks else self.receive
