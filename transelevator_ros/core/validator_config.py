@@ -84,3 +84,15 @@ def check_parameters(cfg: Dict) -> Dict:
             raise ValueError(f'parameter {name} must list 3 topic names, got {value!r}')
         cfg[name] = value
     return cfg
+
+
+def usage() -> str:
+    """Return the text of ``validator_node --help``: usage and every parameter."""
+    lines = ['usage: validator_node [--ros-args -p NAME:=VALUE ... -r __ns:=/NAMESPACE]', '',
+             'Records the topics of one crane and scores them with eq. 52 of Rubio et al. '
+             '(2014) against a reference (docs/validator.md); exit status 0 scored, 1 above '
+             'max_rmse_y, 2 incomplete.', '',
+             'parameters (all read-only; -p name:=value):']
+    for name, (default, description) in PARAMETERS.items():
+        lines += [f'  {name} = {default!r}', f'      {description}']
+    return '\n'.join(lines)

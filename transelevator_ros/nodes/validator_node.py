@@ -58,6 +58,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
 from .qos import command_qos, record_qos
+from .spinning import non_ros_arguments
 from .validator_drive import PhasesMixin
 from ..core import optional, outdir
 from ..core.recording import CLOCK_MISMATCH_NS, Recording
@@ -65,7 +66,7 @@ from ..core.reference import load_reference, Reference, ReferenceDataError
 from ..core.report import (
     analyse, base_report, EXIT_INCOMPLETE, RunFacts, settle, table, to_json)
 from ..core.settings import VALIDATOR_NODE_NAME
-from ..core.validator_config import check_parameters, NUMERIC, PARAMETERS
+from ..core.validator_config import check_parameters, NUMERIC, PARAMETERS, usage
 
 __all__ = ['main', 'make_executor', 'PARAMETERS', 'ValidatorNode']
 
@@ -374,6 +375,15 @@ def main(args=None):
     (SIGKILL is the way to end a hung process; see
     :func:`transelevator_ros.core.bagio.recover_bag`).
     """
+    try:
+        own = non_ros_arguments(args, sys.argv)
+    except Exception as exc:  # noqa: B902  rcl parses --params-file here (RCLInvalidROSArgsError,
+        # which rclpy exports under no public name)
+        print(f'validator_node: cannot start: {" ".join(str(exc).split())}', file=sys.stderr)
+        return EXIT_INCOMPLETE
+    if own:
+        print(usage(), file=sys.stdout if own in (['-h'], ['--help']) else sys.stderr)
+        return EXIT_OK if own in (['-h'], ['--help']) else EXIT_INCOMPLETE
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     status = EXIT_INCOMPLETE
