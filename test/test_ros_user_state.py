@@ -125,7 +125,9 @@ def test_sim_node_publishes_its_urdf_on_robot_description_for_late_subscribers()
         assert probe.spin_until(lambda: probe.positions()[2] > 0.05 and len(probe.markers) > 2)
         by_stamp = {stamp_ns(m): list(m.position) for m in probe.joints}
         # the first array may be the latched one from before joint_states matched
-        moving = [a for a in probe.markers if stamp_ns(a.markers[0]) >= min(by_stamp)]
+        # ... and the last ones may show a sample whose joint_states has not arrived yet
+        moving = [a for a in probe.markers
+                  if min(by_stamp) <= stamp_ns(a.markers[0]) <= max(by_stamp)]
         assert moving and any(by_stamp.get(stamp_ns(a.markers[0]), [0.0] * 3)[2] > 0
                               for a in moving), 'markers of the moving crane'
         for array in moving:

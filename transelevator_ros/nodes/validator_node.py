@@ -64,7 +64,7 @@ from ..core import optional, outdir
 from ..core.recording import CLOCK_MISMATCH_NS, Recording
 from ..core.reference import load_reference, Reference, ReferenceDataError
 from ..core.report import (
-    analyse, base_report, EXIT_INCOMPLETE, RunFacts, settle, table, to_json)
+    analyse, base_report, EXIT_INCOMPLETE, EXIT_OK, RunFacts, settle, table, to_json)
 from ..core.settings import VALIDATOR_NODE_NAME
 from ..core.validator_config import check_parameters, NUMERIC, PARAMETERS, usage
 
