@@ -35,7 +35,11 @@ setup(
     # ROS packages (rclpy, message packages) come from the ROS install or, on the pip-only
     # path, from requirements/ros-pypi.txt: never from here, so that a colcon build on a
     # full Jazzy install does not pull PyPI ROS wheels over the system ROS.
-    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML', 'polars'],
+    # every runtime dependency of every feature (a plain `pip install .` gives them all):
+    # the validator's bag (mcap writes it, rosbags' type store and Reader) and figure,
+    # simulate's fast CSV and Parquet (polars)
+    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML', 'matplotlib', 'mcap>=1.1',
+                      'rosbags>=0.10', 'polars>=1.0'],
     zip_safe=True,
     maintainer='transelevator_ros developers',
     maintainer_email='dev@transelevator.local',
