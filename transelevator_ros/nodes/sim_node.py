@@ -394,10 +394,10 @@ class TranselevatorSimulator(Node):
             response.message = f'paused at simulated time {self.core.time:.6f} s'
         elif not request.data and self._paused:
             self._paused = False
+            response.message = f'resumed at simulated time {self.core.time:.6f} s'
             self._restart_schedule()
             if self._lockstep:
                 self._lockstep_tick()
-            response.message = f'resumed at simulated time {self.core.time:.6f} s'
         else:
             response.message = 'already ' + ('paused' if self._paused else 'running')
         response.success = True
