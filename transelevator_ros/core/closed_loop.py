@@ -1,0 +1,168 @@
+# Copyright 2026 The transelevator_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The crane, its sensor, the observer and the controller in one loop, without ROS.
+
+What sim_node does per sample, in process: the plant is the exact ZOH model with end stops
+(:class:`~transelevator_ros.core.discrete.DiscreteModel`) at the physics rate; every
+``physics_rate / publish_rate`` steps it is sampled by the potentiometers (eqs. 24-26, 30,
+then Gaussian noise and the ADC, as sim_node applies them); the observer takes the sample,
+the controller answers with voltages, which are clamped at the limit and applied from
+that sample on (the lockstep contract), or ``delay_steps`` physics steps later (a paced
+simulator receiving the command late).  Used by the tests and the benchmark.
+"""
+
+from typing import List, NamedTuple, Optional, Sequence
+
+import numpy as np
+
+from .control_design import ObserverTuning
+from .controller import CraneController, Point
+from .discrete import DiscreteModel
+from .model import TranselevatorModel
+from .observer import CraneObserver
+from .params import TranselevatorParams
+from .servo import ServoSettings
+
+
+class LoopConfig(NamedTuple):
+    """Rates and sensor of the loop (the sim_node parameters of the same names)."""
+
+    physics_rate: float = 1000.0
+    publish_rate: float = 1000.0
+    sensor_noise_std: float = 0.0
+    adc_bits: int = 0
+    seed: int = 0
+    delay_steps: int = 0
+
+
+class Record(NamedTuple):
+    """Arrays of a run, one row per sample: time s, true state (n, 9), estimate, input."""
+
+    time: np.ndarray
+    state: np.ndarray
+    estimate: np.ndarray
+    voltage: np.ndarray
+
+
+class ClosedLoop:
+    """
+    Plant + sensor + :class:`CraneObserver` + :class:`CraneController`.
+
+    :param params: the plant's parameters (payload included)
+    :param config: rates and sensor
+    :param settings: controller settings (its period is set from the publish rate)
+    :param tuning: observer tuning
+    :param initial_position: m, x z y, at rest
+    """
+
+    def __init__(self, params: TranselevatorParams = TranselevatorParams(),
+                 config: LoopConfig = LoopConfig(), settings: Optional[ServoSettings] = None,
+                 tuning: ObserverTuning = ObserverTuning(), initial_position=(0.0, 0.0, 0.0)):
+        self.config = config
+        self.steps_per_sample = int(round(config.physics_rate / config.publish_rate))
+        self.physics_dt = 1.0 / config.physics_rate
+        period = self.steps_per_sample * self.physics_dt
+        settings = (settings or ServoSettings())._replace(period=period)
+        self.params = params
+        self.plant_model = TranselevatorModel(params)
+        self.plant = DiscreteModel(self.plant_model, self.physics_dt,
+                                   chunk=max(self.steps_per_sample, 8))
+        self.x = self.plant_model.initial_state(initial_position)
+        self.limit = np.asarray(settings.voltage_limit, dtype=float)
+        told = TranselevatorModel(params)
+        self.observer = CraneObserver(told, period, self.physics_dt, config.sensor_noise_std,
+                                      config.adc_bits, tuning)
+        self.controller = CraneController(told, settings)
+        self.rng = np.random.default_rng(config.seed)
+        self.step = 0
+        self.u = np.zeros(3)
+        self._rows: List[tuple] = []
+
+    @property
+    def time(self) -> float:
+        """Simulated time (s)."""
+        return self.step * self.physics_dt
+
+    def set_payload(self, plant: Optional[float] = None, told: Optional[float] = None) -> None:
+        """Change the payload (kg) of the plant and/or the one the observer and controller use."""
+        if plant is not None:
+            self.params = TranselevatorParams(**{**self.params.__dict__,
+                                                 'payload_mass': float(plant)})
+            self.plant_model = TranselevatorModel(self.params)
+            self.plant = DiscreteModel(self.plant_model, self.physics_dt,
+                                       chunk=max(self.steps_per_sample, 8))
+        if told is not None:
+            model = TranselevatorModel(TranselevatorParams(
+                **{**self.observer.model.params.__dict__, 'payload_mass': float(told)}))
+            self.observer.set_model(model)
+            self.controller.set_model(model)
+
+    def measure(self) -> np.ndarray:
+        """Potentiometer voltages of the current state (noise and ADC as sim_node)."""
+        vomax = np.array([ax.pot_max_voltage for ax in self.params.axes])
+        volts = self.x[0::3] * vomax / self.plant_model.upper_bounds
+        if self.config.sensor_noise_std > 0.0:
+            volts = volts + self.rng.normal(0.0, self.config.sensor_noise_std, 3)
+        if self.config.adc_bits > 0:
+            levels = float(2 ** self.config.adc_bits - 1)
+            volts = np.round(np.clip(volts / vomax, 0.0, 1.0) * levels) / levels * vomax
+        return volts
+
+    def sample(self) -> None:
+        """One sample: measure, estimate, control, then run the plant to the next sample."""
+        stamp = int(round(self.time * 1e9))
+        estimate = self.observer.update(stamp, self.measure())
+        u = np.clip(self.controller.step(estimate), -self.limit, self.limit)
+        delay = min(self.config.delay_steps, self.steps_per_sample)
+        self.observer.add_input(stamp + int(round(delay * self.physics_dt * 1e9)), u)
+        self._rows.append((self.time, self.x.copy(), np.r_[estimate.position,
+                                                           estimate.velocity], u.copy()))
+        if delay:
+            self.x = self.plant.advance(self.x, self.u, delay)[-1]
+        self.u = u
+        if self.steps_per_sample - delay:
+            self.x = self.plant.advance(self.x, self.u, self.steps_per_sample - delay)[-1]
+        self.step += self.steps_per_sample
+
+    def submit(self, names: Sequence[str], points: Sequence[Point]) -> float:
+        """Give the controller a goal now (see :meth:`CraneController.submit`)."""
+        if not self.controller.started:
+            self.sample()
+        return self.controller.submit(self.time, names, points)
+
+    def go(self, positions, names=None) -> float:
+        """Single-point goal to ``positions`` (x z y or the named joints)."""
+        names = list(names or self.controller.joint_names)
+        return self.submit(names, [Point(0.0, [float(q) for q in positions])])
+
+    def run_for(self, duration: float) -> None:
+        """Run ``duration`` s of simulated time."""
+        end = self.time + duration
+        while self.time < end - 1e-12:
+            self.sample()
+
+    def run_until_arrived(self, timeout: float) -> Optional[float]:
+        """Run until the controller reports the goal reached; its arrival time or None."""
+        end = self.time + timeout
+        while self.controller.arrival is None and self.time < end:
+            self.sample()
+        return self.controller.arrival
+
+    def record(self, since: float = 0.0) -> Record:
+        """Arrays of the samples at or after ``since`` (s)."""
+        rows = [r for r in self._rows if r[0] >= since - 1e-12]
+        return Record(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]),
+                      np.array([r[2] for r in rows]), np.array([r[3] for r in rows]))

@@ -1,0 +1,270 @@
+# Copyright 2026 The transelevator_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The reference position controller of the crane: goals in, voltages out (no rclpy).
+
+:class:`CraneController` takes goals in the shape of a ``trajectory_msgs/JointTrajectory``
+(joint names and points), checks them against the travel, and drives one
+:class:`~transelevator_ros.core.servo.AxisServo` per axis from the observer's estimate.
+
+Goals:
+
+- one point: go there, each axis in minimum time under ``reference_fraction`` of its
+  voltage limit (the point's ``time_from_start`` is not used);
+- several points: follow them in time (cubic Hermite through positions and, if given,
+  velocities, ending at rest), refused if the timing needs more voltage than allowed;
+- a position must lie in ``[margin, qmax - margin]``, or be exactly ``0`` or ``qmax``: rest
+  on that stop (home is all three axes on their lower stops).  Only a single point may
+  name a stop, and an axis resting on a stop leaves it with a single point.
+
+A refused goal changes nothing (the crane does not move) and its reason is returned.
+"""
+
+import math
+from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .model import TranselevatorModel
+from .observer import Estimate
+from .params import AXES
+from .servo import AxisServo, feasible, ServoSettings
+from .trajectory import hermite_reference, TrajectoryError
+
+JOINT_NAMES = ('x_travel', 'z_lift', 'y_fork')
+"""Default joint names, in axis order x z y (the simulator's ``joint_names``)."""
+
+STOP_TOLERANCE = 1e-9
+"""m: a target this close to 0 or qmax names that stop."""
+
+
+class GoalError(ValueError):
+    """A goal the controller refuses (the message says why; nothing moves)."""
+
+
+class Point(NamedTuple):
+    """One trajectory point: seconds from the start, positions (m), velocities (m/s) or ()."""
+
+    time: float
+    positions: Sequence[float]
+    velocities: Sequence[float] = ()
+
+
+class Status(NamedTuple):
+    """What the controller reports: goal number, state, progress and errors."""
+
+    goal: int
+    state: str
+    progress: float
+    targets: Tuple[Optional[float], ...]
+    tracking_error: Tuple[float, float, float]
+    target_error: Tuple[float, float, float]
+    modes: Tuple[str, str, str]
+    arrival: Optional[float]
+    message: str
+
+
+class CraneController:
+    """
+    Three :class:`AxisServo`, a goal checker and the progress of the current goal.
+
+    :param model: the model with the parameters as told (payload included)
+    :param settings: :class:`ServoSettings`
+    :param joint_names: names of the x, z, y joints
+    """
+
+    def __init__(self, model: TranselevatorModel, settings: ServoSettings = ServoSettings(),
+                 joint_names: Sequence[str] = JOINT_NAMES):
+        self.settings = settings
+        self.joint_names = tuple(joint_names)
+        self.servos = [AxisServo(k, model, settings) for k in range(3)]
+        self.model = model
+        self.started = False
+        self.goal = 0
+        self.goal_start = 0.0
+        self.goal_end = 0.0
+        self.arrival: Optional[float] = None
+        self._settled_since: Optional[float] = None
+        self.state = 'waiting for the first estimate'
+        self.message = ''
+        self.time = 0.0
+        self._estimate: Optional[Estimate] = None
+
+    def set_model(self, model: TranselevatorModel) -> None:
+        """New parameters (payload told): redesign every axis, replan moves in progress."""
+        self.model = model
+        for servo in self.servos:
+            servo.set_model(model)
+
+    # --- goals --------------------------------------------------------------------------------
+    def _axes_of(self, names: Sequence[str]) -> List[int]:
+        axes = []
+        for name in names:
+            if name not in self.joint_names:
+                raise GoalError(f'unknown joint {name!r}; known: {", ".join(self.joint_names)}')
+            axis = self.joint_names.index(name)
+            if axis in axes:
+                raise GoalError(f'joint {name!r} is named twice')
+            axes.append(axis)
+        if not axes:
+            raise GoalError('the trajectory names no joint')
+        return axes
+
+    def check_position(self, axis: int, q: float, allow_stop: bool = True) -> int:
+        """
+        Check a target of ``axis``; return -1/+1 for a stop, 0 for a position.
+
+        :raises GoalError: not finite, or outside ``[margin, qmax - margin]`` and not a stop
+        """
+        name = self.joint_names[axis]
+        top = float(self.model.upper_bounds[axis])
+        margin = self.settings.margin
+        if not math.isfinite(q):
+            raise GoalError(f'{name}: target {q!r} is not a finite position')
+        if allow_stop and abs(q) <= STOP_TOLERANCE:
+            return -1
+        if allow_stop and abs(q - top) <= STOP_TOLERANCE:
+            return 1
+        if not margin <= q <= top - margin:
+            where = ' (or exactly 0 or the travel, to rest on a stop)' if allow_stop else ''
+            raise GoalError(f'{name}: target {q:.6g} m is outside the allowed range '
+                            f'[{margin:.6g}, {top - margin:.6g}] m{where}: the travel is '
+                            f'[0, {top:.6g}] m with a {margin * 1e3:.3g} mm margin')
+        return 0
+
+    def submit(self, t: float, names: Sequence[str], points: Sequence[Point]) -> float:
+        """
+        Accept a goal at time ``t`` (s); return its planned end time.
+
+        :raises GoalError: the goal is refused (nothing changes)
+        """
+        axes = self._axes_of(names)
+        if not points:
+            raise GoalError('the trajectory has no point')
+        for number, point in enumerate(points):
+            if len(point.positions) != len(axes):
+                raise GoalError(f'point {number} has {len(point.positions)} positions for '
+                                f'{len(axes)} joints')
+            if point.velocities and len(point.velocities) != len(axes):
+                raise GoalError(f'point {number} has {len(point.velocities)} velocities for '
+                                f'{len(axes)} joints')
+        if not self.started:
+            raise GoalError('no estimate of the crane yet (is the simulator publishing?)')
+        for axis in axes:
+            reason = self.servos[axis].can_move()
+            if reason:
+                raise GoalError(f'{self.joint_names[axis]}: {reason}')
+        if len(points) == 1:
+            stops = [self.check_position(a, float(q)) for a, q in zip(axes, points[0].positions)]
+            end = t
+            for axis, q, stop in zip(axes, points[0].positions, stops):
+                end = max(end, self.servos[axis].go_to(t, float(q), stop))
+        else:
+            end = self._submit_timed(t, axes, points)
+        self.goal += 1
+        self.goal_start, self.goal_end = t, end
+        self.arrival, self._settled_since = None, None
+        self.state = 'moving'
+        self.message = f'goal {self.goal} accepted'
+        return end
+
+    def _submit_timed(self, t: float, axes: List[int], points: Sequence[Point]) -> float:
+        times = [0.0] + [float(p.time) for p in points]
+        if any(b <= a for a, b in zip(times, times[1:])):
+            raise GoalError('point times must be positive and strictly increasing')
+        references = []
+        for j, axis in enumerate(axes):
+            servo = self.servos[axis]
+            if servo.seat:
+                raise GoalError(f'{self.joint_names[axis]} rests on a stop: leave it with a '
+                                'single point first')
+            for p in points:
+                self.check_position(axis, float(p.positions[j]), allow_stop=False)
+            start_state = servo.reference_state(t)
+            positions = [start_state[0]] + [float(p.positions[j]) for p in points]
+            velocities = [start_state[1]] + [
+                float(p.velocities[j]) if p.velocities else 0.0 for p in points]
+            velocities[-1] = 0.0
+            try:
+                reference = hermite_reference(self.model, axis, t, self.settings.period, times,
+                                              positions, velocities)
+            except TrajectoryError as exc:
+                raise GoalError(str(exc)) from None
+            reason = feasible(reference, servo.u_max)
+            if reason:
+                raise GoalError(f'{self.joint_names[axis]}: the timing {reason}')
+            references.append((servo, reference))
+        for servo, reference in references:
+            servo.follow(reference)
+        return t + times[-1]
+
+    # --- control ------------------------------------------------------------------------------
+    def step(self, estimate: Estimate) -> np.ndarray:
+        """Voltages (3,) for the sample of ``estimate`` (its stamp is the sample time)."""
+        t = estimate.stamp * 1e-9
+        self.time = t
+        self._estimate = estimate
+        if not self.started:
+            for k, servo in enumerate(self.servos):
+                servo.start(t, float(estimate.position[k]), estimate.modes[k])
+            self.started = True
+            self.state = 'idle'
+        u = np.empty(3)
+        for k, servo in enumerate(self.servos):
+            state = (estimate.position[k], estimate.velocity[k], estimate.current[k])
+            u[k] = servo.step(t, state, float(estimate.disturbance[k]), estimate.modes[k])
+        self._update_progress(t, estimate)
+        return u
+
+    def _update_progress(self, t: float, estimate: Estimate) -> None:
+        if self.goal == 0 or self.arrival is not None:
+            return
+        settled = all(servo.settled((estimate.position[k], estimate.velocity[k]))
+                      for k, servo in enumerate(self.servos))
+        if not settled:
+            self._settled_since = None
+            return
+        if self._settled_since is None:
+            self._settled_since = t
+        if t - self._settled_since >= self.settings.settle_time:
+            self.arrival = self._settled_since
+            self.state = 'arrived'
+            self.message = (f'goal {self.goal} reached in '
+                            f'{self.arrival - self.goal_start:.4f} s')
+
+    def status(self) -> Status:
+        """Return the goal's progress, the errors (m) and the mode of each axis."""
+        estimate = self._estimate
+        span = max(self.goal_end - self.goal_start, 1e-9)
+        progress = 1.0 if self.arrival is not None else min(
+            max((self.time - self.goal_start) / span, 0.0), 1.0) if self.goal else 0.0
+        tracking = tuple(float(s.error[0]) for s in self.servos)
+        target_error = tuple(
+            float(estimate.position[k] - s.target) if estimate is not None and s.target
+            is not None else 0.0 for k, s in enumerate(self.servos))
+        return Status(self.goal, self.state, progress,
+                      tuple(s.target for s in self.servos), tracking, target_error,
+                      tuple(s.mode_name() for s in self.servos), self.arrival, self.message)
+
+    def describe_design(self) -> Dict[str, str]:
+        """Gains and closed-loop poles per axis, for diagnostics and docs."""
+        out = {}
+        for axis, servo in zip(AXES, self.servos):
+            out[f'{axis} gain [V/m, V s/m, V/A, V/(m s)]'] = ' '.join(
+                f'{g:.4g}' for g in servo.gain)
+            out[f'{axis} closed-loop poles [1/s]'] = ' '.join(
+                f'{p.real:.4g}{p.imag:+.3g}j' if abs(p.imag) > 1e-9 else f'{p.real:.4g}'
+                for p in sorted(servo.poles, key=lambda p: p.real))
+        return out
