@@ -15,13 +15,13 @@
 """
 The crane, its sensor, the observer and the controller in one loop, without ROS.
 
-What sim_node does per sample, in process: the plant is the exact ZOH model with end stops
-(:class:`~transelevator_ros.core.discrete.DiscreteModel`) at the physics rate; every
-``physics_rate / publish_rate`` steps it is sampled by the potentiometers (eqs. 24-26, 30,
-then Gaussian noise and the ADC, as sim_node applies them); the observer takes the sample,
-the controller answers with voltages, which are clamped at the limit and applied from
-that sample on (the lockstep contract), or ``delay_steps`` physics steps later (a paced
-simulator receiving the command late).  Used by the tests and the benchmark.
+The machine is sim_node's own core: :class:`~transelevator_ros.core.simulation.Simulation`
+(exact ZOH with end stops, command clamping, the applied-input record) and
+:class:`~transelevator_ros.core.sensor.PotSensor` (eqs. 24-26 and 30, noise, ADC).  Every
+``physics_rate / publish_rate`` steps the sensor is read; the observer takes the sample and
+the applied-input record, the controller answers with voltages, applied from that sample
+on (sim_node's lockstep contract) or ``delay_steps`` physics steps later (a paced simulator
+receiving the command late).  Used by the tests and the benchmark.
 """
 
 from typing import List, NamedTuple, Optional, Sequence
@@ -30,11 +30,12 @@ import numpy as np
 
 from .control_design import ObserverTuning
 from .controller import CraneController, Point
-from .discrete import DiscreteModel
 from .model import TranselevatorModel
 from .observer import CraneObserver
 from .params import TranselevatorParams
+from .sensor import PotSensor
 from .servo import ServoSettings
+from .simulation import Simulation
 
 
 class LoopConfig(NamedTuple):
@@ -78,22 +79,30 @@ class ClosedLoop:
         settings = (settings or ServoSettings())._replace(period=period)
         self.params = params
         self.plant_model = TranselevatorModel(params)
-        self.plant = DiscreteModel(self.plant_model, self.physics_dt,
-                                   chunk=max(self.steps_per_sample, 8))
-        self.x = self.plant_model.initial_state(initial_position)
-        self.limit = np.asarray(settings.voltage_limit, dtype=float)
+        self.sim = Simulation(self.plant_model, config.physics_rate, initial_position,
+                              voltage_limit=settings.voltage_limit,
+                              chunk=max(self.steps_per_sample, 8))
+        self.sensor = PotSensor(self.plant_model, config.sensor_noise_std, config.adc_bits,
+                                config.seed)
         told = TranselevatorModel(params)
         self.observer = CraneObserver(told, period, self.physics_dt, config.sensor_noise_std,
                                       config.adc_bits, tuning)
         self.controller = CraneController(told, settings)
-        self.rng = np.random.default_rng(config.seed)
-        self.step = 0
-        self.u = np.zeros(3)
         self._rows: List[tuple] = []
 
     @property
+    def x(self) -> np.ndarray:
+        """Return the true state (9,)."""
+        return self.sim.x
+
+    @property
+    def step(self) -> int:
+        """Return the physics steps since the start."""
+        return self.sim.step
+
+    @property
     def time(self) -> float:
-        """Simulated time (s)."""
+        """Return how many seconds have been simulated."""
         return self.step * self.physics_dt
 
     def set_payload(self, plant: Optional[float] = None, told: Optional[float] = None) -> None:
@@ -102,40 +111,29 @@ class ClosedLoop:
             self.params = TranselevatorParams(**{**self.params.__dict__,
                                                  'payload_mass': float(plant)})
             self.plant_model = TranselevatorModel(self.params)
-            self.plant = DiscreteModel(self.plant_model, self.physics_dt,
-                                       chunk=max(self.steps_per_sample, 8))
+            self.sim.set_model(self.plant_model)
         if told is not None:
             model = TranselevatorModel(TranselevatorParams(
                 **{**self.observer.model.params.__dict__, 'payload_mass': float(told)}))
-            self.observer.set_model(model)
+            self.observer.set_model(model, self._stamp(self.sim.step))
             self.controller.set_model(model)
 
-    def measure(self) -> np.ndarray:
-        """Potentiometer voltages of the current state (noise and ADC as sim_node)."""
-        vomax = np.array([ax.pot_max_voltage for ax in self.params.axes])
-        volts = self.x[0::3] * vomax / self.plant_model.upper_bounds
-        if self.config.sensor_noise_std > 0.0:
-            volts = volts + self.rng.normal(0.0, self.config.sensor_noise_std, 3)
-        if self.config.adc_bits > 0:
-            levels = float(2 ** self.config.adc_bits - 1)
-            volts = np.round(np.clip(volts / vomax, 0.0, 1.0) * levels) / levels * vomax
-        return volts
+    def _stamp(self, step: int) -> int:
+        return int(round(step * self.physics_dt * 1e9))
 
     def sample(self) -> None:
         """One sample: measure, estimate, control, then run the plant to the next sample."""
-        stamp = int(round(self.time * 1e9))
-        estimate = self.observer.update(stamp, self.measure())
-        u = np.clip(self.controller.step(estimate), -self.limit, self.limit)
-        delay = min(self.config.delay_steps, self.steps_per_sample)
-        self.observer.add_input(stamp + int(round(delay * self.physics_dt * 1e9)), u)
-        self._rows.append((self.time, self.x.copy(), np.r_[estimate.position,
-                                                           estimate.velocity], u.copy()))
-        if delay:
-            self.x = self.plant.advance(self.x, self.u, delay)[-1]
-        self.u = u
-        if self.steps_per_sample - delay:
-            self.x = self.plant.advance(self.x, self.u, self.steps_per_sample - delay)[-1]
-        self.step += self.steps_per_sample
+        step = self.sim.step
+        state = self.sim.x.copy()
+        reading = self.sensor.read(state[None])[0]
+        estimate = self.observer.update(self._stamp(step), reading)
+        u = self.controller.step(estimate)
+        self.sim.command(list(u), step + min(self.config.delay_steps, self.steps_per_sample))
+        self.sim.advance_to(step + self.steps_per_sample)
+        for applied_step, voltages in self.sim.drain_applied():
+            self.observer.add_input(self._stamp(applied_step), voltages)
+        estimated = np.concatenate((estimate.position, estimate.velocity))
+        self._rows.append((step * self.physics_dt, state, estimated, self.sim.u.copy()))
 
     def submit(self, names: Sequence[str], points: Sequence[Point]) -> float:
         """Give the controller a goal now (see :meth:`CraneController.submit`)."""

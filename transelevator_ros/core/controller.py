@@ -102,8 +102,13 @@ class CraneController:
         self.time = 0.0
         self._estimate: Optional[Estimate] = None
 
+    @property
+    def estimate(self) -> Optional[Estimate]:
+        """Return the latest estimate the controller acted on (None before the first)."""
+        return self._estimate
+
     def set_model(self, model: TranselevatorModel) -> None:
-        """New parameters (payload told): redesign every axis, replan moves in progress."""
+        """Take new parameters (payload told): redesign every axis, replan moves."""
         self.model = model
         for servo in self.servos:
             servo.set_model(model)
@@ -231,8 +236,7 @@ class CraneController:
     def _update_progress(self, t: float, estimate: Estimate) -> None:
         if self.goal == 0 or self.arrival is not None:
             return
-        settled = all(servo.settled((estimate.position[k], estimate.velocity[k]))
-                      for k, servo in enumerate(self.servos))
+        settled = all(servo.settled() for servo in self.servos)
         if not settled:
             self._settled_since = None
             return

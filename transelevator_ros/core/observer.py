@@ -48,6 +48,9 @@ HELD_GATE = 5.0
 STARTUP_SPREAD = [0.1 ** 2, 0.1 ** 2, 1.0 ** 2]
 """Start-up variances of v (m/s)^2, i A^2 and d V^2 (the position's is the sensor's)."""
 
+INPUT_RECORDS = 256
+"""Input changes kept beyond the replay history (older ones are dropped in batches)."""
+
 RESET_JUMP = 0.025
 """m: an innovation this large (and over 50 standard deviations) is a reset: re-initialise."""
 
@@ -86,11 +89,13 @@ class CraneObserver:
         self.adc_bits = int(adc_bits)
         self.tuning = tuning
         self._history: deque = deque(maxlen=int(history))
-        self._inputs: List[Tuple[int, np.ndarray]] = []
+        self._input_times: List[int] = []
+        self._inputs: List[np.ndarray] = []
         self.x = np.zeros(9)
         self.d = np.zeros(3)
         self.stamp: Optional[int] = None
         self._startup: List[Optional[np.ndarray]] = [None, None, None]
+        self._pending_model = None
         self.modes: Tuple[int, int, int] = (FREE, FREE, FREE)
         self.replays = 0
         self.resets = 0
@@ -98,8 +103,17 @@ class CraneObserver:
         self.set_model(model)
 
     # --- configuration -----------------------------------------------------------------------
-    def set_model(self, model: TranselevatorModel) -> None:
-        """Use new parameters (payload told, ...): rebuild the step and the gains, keep state."""
+    def set_model(self, model: TranselevatorModel, stamp: Optional[int] = None) -> None:
+        """
+        Use new parameters (payload told, ...): rebuild the step and the gains, keep state.
+
+        :param stamp: ns from which the machine has them; the prediction up to a sample
+            at or before it still uses the old ones (None: at once)
+        """
+        if stamp is not None and self.stamp is not None and stamp > self.stamp:
+            self._pending_model = (stamp, model)
+            return
+        self._pending_model = None
         self.model = model
         self.discrete = DiscreteModel(model, self.physics_ns * 1e-9, chunk=8)
         self.variance = np.array([
@@ -115,32 +129,38 @@ class CraneObserver:
     # --- inputs --------------------------------------------------------------------------------
     def add_input(self, stamp: int, voltages) -> None:
         """Record the voltages applied from ``stamp`` (ns) on; replay if it arrived late."""
-        u = np.asarray(voltages, dtype=float).reshape(3)
-        times = [t for t, _ in self._inputs]
+        u = np.array(voltages, dtype=float).reshape(3)
+        times = self._input_times
         index = bisect.bisect_right(times, stamp)
         if index > 0 and times[index - 1] == stamp:
-            self._inputs[index - 1] = (stamp, u)
+            self._inputs[index - 1] = u
         else:
-            self._inputs.insert(index, (stamp, u))
-        if len(self._inputs) > 4 * (self._history.maxlen or 1) + 8:
-            del self._inputs[:len(self._inputs) // 2]
+            times.insert(index, stamp)
+            self._inputs.insert(index, u)
+        if len(times) > 2 * INPUT_RECORDS:
+            oldest = self._history[0][0] if self._history else stamp
+            drop = max(bisect.bisect_right(times, oldest) - 1, 0)
+            del times[:drop], self._inputs[:drop]
         if self.stamp is not None and stamp < self.stamp:
             self._replay_from(stamp)
 
     def input_at(self, stamp: int) -> np.ndarray:
         """Voltages applied at ``stamp`` (zeros before the first record)."""
-        times = [t for t, _ in self._inputs]
-        index = bisect.bisect_right(times, stamp)
-        return self._inputs[index - 1][1] if index else np.zeros(3)
+        index = bisect.bisect_right(self._input_times, stamp)
+        return self._inputs[index - 1] if index else np.zeros(3)
 
     def _changes(self, start: int, end: int) -> List[Tuple[int, np.ndarray]]:
         """Input pieces over ``[start, end)``: (physics steps, voltages)."""
         n = max(int(round((end - start) / self.physics_ns)), 0)
+        times = self._input_times
+        first = bisect.bisect_right(times, start)
+        last = bisect.bisect_left(times, end)
+        if first >= last:
+            return [(n, self.input_at(start))] if n else []
         cuts = [(0, self.input_at(start))]
-        for t, u in self._inputs:
-            if start < t < end:
-                step = min(max(int(round((t - start) / self.physics_ns)), 0), n)
-                cuts.append((step, u))
+        for j in range(first, last):
+            step = min(max(int(round((times[j] - start) / self.physics_ns)), 0), n)
+            cuts.append((step, self._inputs[j]))
         pieces = []
         for (s0, u), (s1, _) in zip(cuts, cuts[1:] + [(n, None)]):
             if s1 > s0:
@@ -173,9 +193,18 @@ class CraneObserver:
         return self.estimate()
 
     def initialise(self, stamp: int, y: np.ndarray) -> None:
-        """Start at rest at the measured positions (the simulator starts at rest, i = 0)."""
+        """
+        Start at rest at the measured positions (the simulator starts at rest, i = 0).
+
+        A position within the gate of a stop (:data:`HELD_GATE` standard deviations) is put
+        on the stop, where the model then holds it.
+        """
         self.x = np.zeros(9)
-        self.x[0::3] = np.clip(y / self.scale, 0.0, self.model.upper_bounds)
+        q = np.clip(y / self.scale, 0.0, self.model.upper_bounds)
+        gate = HELD_GATE * np.sqrt(self.variance) / self.scale
+        q = np.where(q <= gate, 0.0, q)  # within the noise of a stop: on it
+        top = self.model.upper_bounds
+        self.x[0::3] = np.where(q >= top - gate, top, q)
         self.d = np.zeros(3)
         self.stamp = stamp
         self.modes = self.discrete.modes(self.x)
@@ -184,8 +213,10 @@ class CraneObserver:
 
     def _gain(self, axis: int) -> np.ndarray:
         """
-        Gain of a free axis: the Riccati recursion from the start-up spread, until it is
-        within 1 % of the steady-state gain, then that gain (solve_discrete_are).
+        Return the gain of a free axis.
+
+        The Riccati recursion from the start-up spread until it is within 1 % of the
+        steady-state gain (solve_discrete_are), then that gain.
         """
         prior = self._startup[axis]
         if prior is None:
@@ -205,6 +236,8 @@ class CraneObserver:
         x[0::3] = np.clip(x[0::3], 0.0, self.model.upper_bounds)
         for steps, u in self._changes(self.stamp, stamp):
             x = self.discrete.advance(x, u + self.d, steps)[-1]
+        if self._pending_model is not None and self._pending_model[0] <= stamp:
+            self.set_model(self._pending_model[1])
         return x
 
     def _process(self, stamp: int, y: np.ndarray) -> None:
@@ -230,7 +263,7 @@ class CraneObserver:
                 self._startup[k] = None  # the stop is known exactly
                 continue  # held at its stop: q = bound, v = 0, i by the held dynamics
             modes[k] = FREE
-            z = np.r_[x[3 * k:3 * k + 3], self.d[k]] + self._gain(k) * innovation[k]
+            z = np.append(x[3 * k:3 * k + 3], self.d[k]) + self._gain(k) * innovation[k]
             bound = self.model.upper_bounds[k]
             if z[0] <= 0.0:
                 z[0], z[1] = 0.0, max(z[1], 0.0)
@@ -242,7 +275,7 @@ class CraneObserver:
         self.modes = tuple(modes)
 
     def estimate(self) -> Estimate:
-        """Return the current estimate (zeros before the first sample)."""
+        """Return the latest state estimate, zeros before the first sample."""
         current = self.x[2::3].copy()
         return Estimate(self.stamp or 0, self.x[0::3].copy(), self.x[1::3].copy(), current,
                         current * self.km, self.d.copy(), self.modes)
@@ -250,4 +283,3 @@ class CraneObserver:
     def at_stop(self, axis: int) -> int:
         """Mode of ``axis``: FREE, HELD_LOWER or HELD_UPPER (as estimated)."""
         return self.modes[axis]
-

@@ -44,7 +44,7 @@ import numpy as np
 from .control_design import servo_gain, ServoTuning
 from .model import HELD_LOWER, HELD_UPPER, TranselevatorModel
 from .trajectory import (axis_constants, AxisReference, creep_reference, hold_reference,
-                         move_reference, TrajectoryError)
+                         move_reference, ramp_reference, TrajectoryError)
 
 
 class ServoSettings(NamedTuple):
@@ -65,6 +65,7 @@ class ServoSettings(NamedTuple):
     :param settle_position: m, |q - target| of a settled axis
     :param settle_velocity: m/s, |v| of a settled axis
     :param settle_time: s every axis stays settled before a goal counts as reached
+    :param settle_filter: s, time constant of the low-pass of the settle test
     :param tuning: LQR weights
     """
 
@@ -81,6 +82,7 @@ class ServoSettings(NamedTuple):
     settle_position: float = 2e-4
     settle_velocity: float = 5e-3
     settle_time: float = 0.05
+    settle_filter: float = 0.01
     tuning: ServoTuning = ServoTuning()
 
 
@@ -105,6 +107,7 @@ class AxisServo:
         self.last_time = 0.0
         self.error = np.zeros(3)
         self.saturated = False
+        self.smoothed = np.zeros(2)  # low-passed (q - target, v) for the settle test
         self.set_model(model)
 
     # --- model --------------------------------------------------------------------------------
@@ -152,7 +155,7 @@ class AxisServo:
         self.stop_target = self.seat
 
     def reference_state(self, t: float) -> np.ndarray:
-        """Reference (q, v, i) at ``t`` (the stop itself when seated)."""
+        """Return the reference (q, v, i) at ``t`` (the stop itself when seated)."""
         if self.seat:
             return np.array([0.0 if self.seat < 0 else self.bound, 0.0, self.constants.balance])
         return self._current(t).at(t)[0].copy()
@@ -164,7 +167,6 @@ class AxisServo:
         :return: the planned end time (s)
         """
         s = self.settings
-        c = self.constants
         period = s.period
         plan: List[AxisReference] = []
         if self.seat:
@@ -172,17 +174,17 @@ class AxisServo:
                 self.target, self.stop_target = q, stop
                 return t
             bound = 0.0 if self.seat < 0 else self.bound
-            edge = bound - self.seat * s.stop_zone
-            plan.append(creep_reference(self.model, self.axis, t, period, bound, edge,
-                                        s.creep_speed))
-            state = np.array([edge, -self.seat * s.creep_speed, c.balance])
+            plan.append(ramp_reference(self.model, self.axis, t, period, bound,
+                                       bound - self.seat * s.stop_zone, s.creep_speed,
+                                       self.u_max))
+            state = plan[-1].states[-1].copy()
         else:
             state = self.reference_state(t)
-        goal = q if not stop else q - stop * s.stop_zone
+        goal, speed = (q, 0.0) if not stop else (q - stop * s.stop_zone, stop * s.creep_speed)
         begin = plan[-1].end if plan else t
         try:
             plan.append(move_reference(self.model, self.axis, begin, period, state, goal,
-                                       self.u_max))
+                                       self.u_max, speed))
         except TrajectoryError:
             plan.append(hold_reference(self.model, self.axis, begin, period, goal))
         if stop:
@@ -217,6 +219,12 @@ class AxisServo:
         The returned voltage is within the axis limit.
         """
         self.last_time = t
+        if self.target is not None:
+            weight = min(self.settings.period / self.settings.settle_filter, 1.0)
+            if self.plan and t < self.plan[-1].end:
+                weight = 1.0  # the low-pass starts when the plan ends
+            self.smoothed += weight * (np.array([state[0] - self.target, state[1]])
+                                       - self.smoothed)
         if self.seat:
             self.error[:] = 0.0
             self.saturated = False
@@ -242,19 +250,24 @@ class AxisServo:
             self.xi = min(max(self.xi + step, -cap), cap)
         return float(output)
 
-    def settled(self, state) -> bool:
-        """Seated, or at the end of its plan within the settle tolerances."""
+    def settled(self) -> bool:
+        """
+        Seated, or at the end of its plan with the low-passed estimate in the tolerances.
+
+        The estimate is low-passed (time constant ``settle_filter``) so that sensor noise
+        in it does not keep a still axis from counting as settled.
+        """
         if self.seat:
             return True
         if self.stop_target or self.target is None or not self.plan:
             return False
         if self.last_time < self.plan[-1].end:
             return False
-        return (abs(state[0] - self.target) <= self.settings.settle_position
-                and abs(state[1]) <= self.settings.settle_velocity)
+        return (abs(self.smoothed[0]) <= self.settings.settle_position
+                and abs(self.smoothed[1]) <= self.settings.settle_velocity)
 
     def mode_name(self) -> str:
-        """What the axis does: seated, creeping, moving or holding."""
+        """Say what the axis does: seated, creeping, moving or holding."""
         if self.seat:
             return 'seated on the ' + ('lower' if self.seat < 0 else 'upper') + ' stop'
         reference = self.plan[0] if self.plan else None
@@ -270,4 +283,3 @@ def feasible(reference: AxisReference, limit: float) -> Optional[str]:
     if peak > limit or not math.isfinite(peak):
         return f'needs {peak:.3g} V, more than the {limit:.3g} V the planner may use'
     return None
-

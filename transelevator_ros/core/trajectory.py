@@ -81,7 +81,8 @@ def axis_constants(model: TranselevatorModel, axis: int) -> AxisConstants:
                          ax.inductance, float(model.balance_currents[axis]))
 
 
-def _reduced_guess(c: AxisConstants, s0, q1: float, voltages) -> Tuple[float, float]:
+def _reduced_guess(c: AxisConstants, s0, q1: float, voltages,
+                   v1: float = 0.0) -> Tuple[float, float]:
     """Two-arc solution with L neglected: ``v' = b U - a v - g`` (first order in v)."""
     a = c.km * c.emf / (c.mass * c.resistance)
     b = c.km / (c.mass * c.resistance)
@@ -89,12 +90,13 @@ def _reduced_guess(c: AxisConstants, s0, q1: float, voltages) -> Tuple[float, fl
     v_inf1 = (b * u1 - c.gravity) / a
     v_inf2 = (b * u2 - c.gravity) / a
     distance = q1 - s0[0]
+    v1_target = v1
 
     def after(t1):
         decay = math.exp(-a * t1)
         v1 = v_inf1 + (s0[1] - v_inf1) * decay
         q_a = v_inf1 * t1 + (s0[1] - v_inf1) * (1.0 - decay) / a
-        ratio = -v_inf2 / (v1 - v_inf2) if v1 != v_inf2 else -1.0
+        ratio = (v1_target - v_inf2) / (v1 - v_inf2) if v1 != v_inf2 else -1.0
         if not 0.0 < ratio <= 1.0:
             return None
         t2 = -math.log(ratio) / a
@@ -120,16 +122,17 @@ def _reduced_guess(c: AxisConstants, s0, q1: float, voltages) -> Tuple[float, fl
 
 
 def time_optimal_arcs(model: TranselevatorModel, axis: int, s0, q1: float,
-                      u_max: float) -> List[Arc]:
+                      u_max: float, v1: float = 0.0) -> List[Arc]:
     """
-    Minimum-time bang-bang arcs taking axis ``axis`` from state ``s0`` to rest at ``q1``.
+    Minimum-time bang-bang arcs taking axis ``axis`` from state ``s0`` to ``q1`` at ``v1``.
 
-    Rest means ``v = 0`` and ``i = i_b`` (the current that holds gravity, 0 off the lift), so
-    the hold voltage ``R i_b`` keeps it there afterwards.  End stops are not modelled: the
-    caller keeps ``q1`` inside the travel.
+    The end is steady motion at ``v1`` (rest for 0): ``i = i_b``, the current that holds
+    gravity (0 off the lift), so the voltage ``R i_b + kb' v1`` keeps it going afterwards.
+    End stops are not modelled: the caller keeps ``q1`` inside the travel.
 
     :param s0: initial ``(q, v, i)`` of the axis
     :param u_max: voltage bound (V) of the arcs
+    :param v1: final velocity (m/s)
     :raises TrajectoryError: ``u_max`` cannot hold the axis, or no solution is found
     """
     c = axis_constants(model, axis)
@@ -138,10 +141,10 @@ def time_optimal_arcs(model: TranselevatorModel, axis: int, s0, q1: float,
     if u_max <= abs(hold) * 1.001:
         raise TrajectoryError(f'{u_max:.4g} V cannot move axis {axis}: holding it needs '
                               f'{hold:.4g} V')
-    if abs(q1 - s0[0]) < 1e-12 and abs(s0[1]) < 1e-12 and abs(s0[2] - c.balance) < 1e-12:
+    if abs(q1 - s0[0]) < 1e-12 and abs(s0[1] - v1) < 1e-12 and abs(s0[2] - c.balance) < 1e-12:
         return []
     matrix = model.augmented_axis_matrix(axis, FREE)
-    target = np.array([q1, 0.0, c.balance])
+    target = np.array([q1, v1, c.balance])
     v_scale = max(abs(u_max - hold), abs(u_max + hold)) / c.emf
     scale = np.array([1e-3, 1e-2 * v_scale, 1e-2 * u_max / c.resistance])
     tau = c.inductance / c.resistance
@@ -149,7 +152,7 @@ def time_optimal_arcs(model: TranselevatorModel, axis: int, s0, q1: float,
     for sign in (1.0, -1.0):
         voltages = (sign * u_max, -sign * u_max, sign * u_max)
         try:
-            t1, t2 = _reduced_guess(c, s0, q1, voltages)
+            t1, t2 = _reduced_guess(c, s0, q1, voltages, v1)
         except TrajectoryError:
             continue
 
@@ -213,7 +216,7 @@ class AxisReference:
 
     @property
     def target(self) -> float:
-        """Final position of the reference (m)."""
+        """Return the final position of the reference (m)."""
         return float(self.states[-1, 0])
 
     def index(self, t: float) -> int:
@@ -260,11 +263,12 @@ def sample_arcs(model, axis: int, start: float, period: float, s0,
         first = int(math.ceil(edges[index] / period - 1e-12))
         last = min(int(math.floor(edges[index + 1] / period - 1e-12)), n - 1)
         if first <= last:
-            z = expm(matrix * (first * period - edges[index])) @ np.r_[arc_start, arc.voltage,
-                                                                       1.0]
+            z = (expm(matrix * (first * period - edges[index]))
+                 @ np.r_[arc_start, arc.voltage, 1.0])[:3]
+            offset = step[:3, 3] * arc.voltage + step[:3, 4]
             for k in range(first, last + 1):
-                states[k] = z[:3]
-                z = step @ np.r_[z[:3], arc.voltage, 1.0]
+                states[k] = z
+                z = step[:3, :3] @ z + offset
             j = max(j, last + 1)
         arc_start = (expm(matrix * arc.duration) @ np.r_[arc_start, arc.voltage, 1.0])[:3]
     states[j:] = arc_start
@@ -282,12 +286,43 @@ def sample_arcs(model, axis: int, start: float, period: float, s0,
 
 
 def move_reference(model, axis: int, start: float, period: float, s0, q1: float,
-                   u_max: float) -> AxisReference:
-    """Time-optimal move from state ``s0`` to rest at ``q1`` under ``u_max``, sampled."""
-    arcs = time_optimal_arcs(model, axis, s0, q1, u_max)
+                   u_max: float, v1: float = 0.0) -> AxisReference:
+    """Time-optimal move from state ``s0`` to ``q1`` at ``v1`` under ``u_max``, sampled."""
+    arcs = time_optimal_arcs(model, axis, s0, q1, u_max, v1)
     if not arcs:
         return hold_reference(model, axis, start, period, q1)
-    return sample_arcs(model, axis, start, period, s0, arcs)
+    reference = sample_arcs(model, axis, start, period, s0, arcs)
+    reference.final_voltage = axis_constants(model, axis).steady_voltage(v1)
+    return reference
+
+
+def ramp_reference(model, axis: int, start: float, period: float, q0: float, q1: float,
+                   speed: float, u_max: float) -> AxisReference:
+    """
+    From rest at ``q0`` toward ``q1``: accelerate to ``speed``, then keep it, up to ``q1``.
+
+    The acceleration is half of what the voltage left above the hold voltage gives at rest,
+    ``a = (km / (2 m R)) (u_max - |R i_b|)``, so a heavy axis ramps gently; the feed-forward
+    is the model solved for U (``i = m (a + g) / km``, ``U = R i + kb' v``; the inductive
+    term of the current step is left to feedback).
+    """
+    c = axis_constants(model, axis)
+    sign = math.copysign(1.0, q1 - q0)
+    accel = c.km * (u_max - abs(c.resistance * c.balance)) / (2.0 * c.mass * c.resistance)
+    distance = abs(q1 - q0)
+    t_ramp = min(speed / accel, math.sqrt(2.0 * distance / accel))
+    d_ramp = 0.5 * accel * t_ramp ** 2
+    total = t_ramp + (distance - d_ramp) / max(accel * t_ramp, 1e-12)
+    n = max(int(math.ceil(total / period - 1e-9)), 1) + 1
+    t = np.minimum(np.arange(n) * period, total)
+    ramping = t < t_ramp
+    s = np.where(ramping, 0.5 * accel * t ** 2, d_ramp + accel * t_ramp * (t - t_ramp))
+    v = np.where(ramping, accel * t, accel * t_ramp)
+    a = np.where(ramping, accel, 0.0)
+    current = c.mass * (sign * a + c.gravity) / c.km
+    states = np.column_stack((q0 + sign * s, sign * v, current))
+    voltages = c.resistance * current + c.emf * sign * v
+    return AxisReference(start, period, states, voltages, float(voltages[-1]), 'creep')
 
 
 def creep_reference(model, axis: int, start: float, period: float, q0: float, q1: float,

@@ -1,0 +1,253 @@
+# Copyright 2026 The transelevator_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+controller_node: the reference position controller, goals in, ``voltage_cmd`` out.
+
+Goals are ``trajectory_msgs/JointTrajectory`` on ``joint_trajectory`` (one point: go there;
+several: follow them in time; :mod:`transelevator_ros.core.controller`).  Every sample of
+the crane is answered with one ``voltage_cmd`` (std_msgs/Float64MultiArray [U1, U2, U3]),
+which is also the turn-taking of the simulator's lockstep mode.  The estimate comes from an
+in-process :class:`~transelevator_ros.core.observer.CraneObserver` (``observer: internal``,
+published on ``estimated_joint_states``) or from an observer_node (``observer: external``).
+Progress, errors and refusals go to ``/diagnostics``.  docs/controller.md.
+"""
+
+import sys
+import time
+from typing import List
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+
+from .controller_report import estimate_of, goal_status, points_of
+from .crane_config import (crane_model, crane_table, crane_values, declare, reject_or_accept,
+                           SimFollower)
+from .observer_node import EstimatorPipeline, joint_state_of, observer_table
+from .qos import command_qos, output_qos
+from .sim_parameters import Declaration, StartupError
+from .spinning import make_executor, non_ros_arguments, spin
+from ..core.controller import CraneController, GoalError
+from ..core.observer import Estimate
+from ..core.params import ParameterError
+from ..core.servo import ServoSettings
+
+CONTROLLER_NODE_NAME = 'transelevator_controller'
+
+KICK_AFTER = 1.0
+"""s of wall time without a sample after which the last command is sent again (it starts
+the turn-taking of a lockstep simulator whose first sample was published before we matched)."""
+
+
+def controller_table() -> List[Declaration]:
+    """Return the controller's own parameters (read-only: fixed at start)."""
+    s = ServoSettings()
+
+    def entry(name, default, text):
+        return Declaration(name, default, ParameterDescriptor(description=text, read_only=True))
+
+    return [
+        entry('observer', 'internal', "'internal': estimate in process from pot_voltages and "
+              "applied_voltages; 'external': use estimated_joint_states of an observer_node"),
+        entry('command_reliability', 'reliable', "QoS of voltage_cmd: 'reliable' or "
+              "'best_effort' (the simulator's setting)"),
+        entry('reference_fraction', s.reference_fraction, 'share of the voltage limit the '
+              'planned moves use; the rest is left to feedback'),
+        entry('margin', s.margin, 'a position target lies at least this far from each stop, '
+              'or exactly on it [m]'),
+        entry('stop_zone', s.stop_zone, 'band next to a stop crossed at creep_speed [m]'),
+        entry('creep_speed', s.creep_speed, 'speed inside stop_zone [m/s]'),
+        entry('settle_position', s.settle_position, '|q - target| of a settled axis [m]'),
+        entry('settle_velocity', s.settle_velocity, '|v| of a settled axis [m/s]'),
+        entry('settle_time', s.settle_time, 'time every axis stays settled before a goal '
+              'counts as reached [s]'),
+    ]
+
+
+class TranselevatorController(Node):
+    """The reference controller as a node (name ``transelevator_controller``)."""
+
+    def __init__(self, **kwargs):
+        kwargs.setdefault('automatically_declare_parameters_from_overrides', True)
+        super().__init__(CONTROLLER_NODE_NAME, **kwargs)
+        try:
+            declare(self, crane_table() + observer_table() + controller_table())
+            self._mode = self.get_parameter('observer').value
+            if self._mode not in ('internal', 'external'):
+                raise StartupError(f"observer must be 'internal' or 'external', got "
+                                   f'{self._mode!r}')
+            self._build()
+        except (StartupError, ParameterError) as exc:
+            self.destroy_node()
+            raise StartupError(str(exc)) from None
+        reliability = self.get_parameter('command_reliability').value
+        self._command = self.create_publisher(Float64MultiArray, 'voltage_cmd',
+                                              command_qos(reliability))
+        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._last_u = [0.0, 0.0, 0.0]
+        self._last_sample_wall = time.monotonic()
+        self.commands = 0
+        self.rejected = 0
+        self.last_rejection = ''
+        self._reported_arrival = None
+        if self._mode == 'internal':
+            self.pipeline = EstimatorPipeline(self, self._on_estimate)
+            self._estimates = self.create_publisher(JointState, 'estimated_joint_states',
+                                                    output_qos())
+        else:
+            self.pipeline = None
+            self._estimate_sub = self.create_subscription(
+                JointState, 'estimated_joint_states', self._on_external, output_qos().depth)
+        self._goals = self.create_subscription(JointTrajectory, 'joint_trajectory',
+                                               self._on_goal, 10)
+        self.add_on_set_parameters_callback(self._on_set)
+        self.add_post_set_parameters_callback(self._on_post_set)
+        if self.get_parameter('follow_sim').value:
+            self.follower = SimFollower(self, self.get_parameter('sim_node').value)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._timer = self.create_timer(
+            1.0 / float(self.get_parameter('diagnostics_rate').value), self._tick, clock=steady)
+
+    # --- parameters ----------------------------------------------------------------------
+    def _settings(self, values) -> ServoSettings:
+        get = self.get_parameter
+        own = {name: float(get(name).value) for name in (
+            'reference_fraction', 'margin', 'stop_zone', 'creep_speed', 'settle_position',
+            'settle_velocity', 'settle_time')}
+        return ServoSettings()._replace(period=1.0 / float(values['publish_rate']),
+                                        voltage_limit=tuple(float(v) for v in
+                                                            values['voltage_limit']), **own)
+
+    def _build(self) -> None:
+        values = crane_values(self)
+        model = crane_model(values)
+        self.controller = CraneController(model, self._settings(values),
+                                          list(values['joint_names']))
+
+    def _on_set(self, parameters: List[Parameter]):
+        values = crane_values(self)
+        for parameter in parameters:
+            if parameter.name in values:
+                values[parameter.name] = parameter.value
+        return reject_or_accept(lambda: crane_model(values))
+
+    def _on_post_set(self, parameters: List[Parameter]) -> None:
+        values = crane_values(self)
+        settings = self._settings(values)
+        if (settings != self.controller.settings
+                or list(values['joint_names']) != list(self.controller.joint_names)):
+            self.get_logger().warning('rates, limits or names changed: controller rebuilt, '
+                                      'the current goal is dropped')
+            self._build()
+        else:
+            self.controller.set_model(crane_model(values))
+        if self.pipeline is not None:
+            self.pipeline.rebuild()
+
+    # --- samples -------------------------------------------------------------------------
+    def _on_estimate(self, estimate: Estimate, stamp) -> None:
+        self._last_sample_wall = time.monotonic()
+        u = [float(v) for v in self.controller.step(estimate)]
+        self._send(u)
+        self._estimates.publish(joint_state_of(estimate, self.controller.joint_names, stamp))
+        self._report_if_arrived()
+
+    def _on_external(self, message: JointState) -> None:
+        try:
+            estimate = estimate_of(message, self.controller)
+        except ValueError as exc:
+            self.get_logger().warning(f'estimated_joint_states ignored: {exc}',
+                                      throttle_duration_sec=5.0)
+            return
+        self._on_estimate(estimate, message.header.stamp)
+
+    def _send(self, u) -> None:
+        self._last_u = u
+        self._command.publish(Float64MultiArray(data=u))
+        self.commands += 1
+
+    def _tick(self) -> None:
+        if (time.monotonic() - self._last_sample_wall > KICK_AFTER
+                and self._command.get_subscription_count() > 0):
+            self._send(self._last_u)
+            self._last_sample_wall = time.monotonic()
+        self._report()
+
+    # --- goals ---------------------------------------------------------------------------
+    def _on_goal(self, message: JointTrajectory) -> None:
+        try:
+            end = self.controller.submit(self.controller.time, list(message.joint_names),
+                                         points_of(message))
+        except GoalError as exc:
+            self.rejected += 1
+            self.last_rejection = str(exc)
+            self.get_logger().warning(f'goal refused, nothing moves: {exc}')
+        else:
+            self.get_logger().info(f'goal {self.controller.goal} accepted: planned to end at '
+                                   f'{end:.3f} s (simulated time)')
+        self._reported_arrival = None
+        self._report()
+
+    def _report_if_arrived(self) -> None:
+        arrival = self.controller.arrival
+        if arrival is not None and arrival != self._reported_arrival:
+            self._reported_arrival = arrival
+            self.get_logger().info(self.controller.message)
+            self._report()
+
+    def _report(self) -> None:
+        message = DiagnosticArray()
+        message.header.stamp = self.get_clock().now().to_msg()
+        message.status = goal_status(self)
+        self._diagnostics.publish(message)
+
+
+def main(args=None) -> int:
+    """Run controller_node until SIGINT/SIGTERM (0); 1 if it cannot start."""
+    if any(a in ('-h', '--help') for a in non_ros_arguments(args, sys.argv)):
+        print('usage: controller_node [--ros-args -p NAME:=VALUE ...]\n\nReference position '
+              'controller of the transelevator: joint_trajectory in, voltage_cmd out '
+              '(docs/controller.md).\n\nparameters: those of the crane (as sim_node) and\n'
+              + '\n'.join(f'  {d.name} = {d.default!r}: {d.descriptor.description}'
+                          for d in observer_table() + controller_table()))
+        return 0
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
+    node = None
+    status = 0
+    try:
+        node = TranselevatorController()
+        spin([node], make_executor('single'))
+    except StartupError as exc:
+        rclpy.logging.get_logger(CONTROLLER_NODE_NAME).fatal(f'cannot start: {exc}')
+        status = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())
