@@ -44,6 +44,9 @@ setup(
         'console_scripts': [
             'sim_node = transelevator_ros.nodes.sim_node:main',
             'validator_node = transelevator_ros.nodes.validator_node:main',
+            'observer_node = transelevator_ros.nodes.observer_node:main',
+            'controller_node = transelevator_ros.nodes.controller_node:main',
+            'storage_cycle = transelevator_ros.nodes.storage_cycle:main',
             'transelevator = transelevator_ros.tools.cli:main',
         ],
     },

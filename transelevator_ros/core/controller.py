@@ -262,6 +262,21 @@ class CraneController:
                       tuple(s.target for s in self.servos), tracking, target_error,
                       tuple(s.mode_name() for s in self.servos), self.arrival, self.message)
 
+    def payload_estimate(self) -> float:
+        """
+        Return the payload (kg) the lift's disturbance estimate implies.
+
+        A load heavier than told pulls the lift down, which the observer sees as a negative
+        input disturbance ``d`` (V) on z; ``d km / R`` is that force (eq. 23 with i = U/R), so
+        the estimate is ``told - d km / (R g)``.
+        """
+        params = self.model.params
+        if self._estimate is None or params.gravity <= 0.0:
+            return params.payload_mass
+        z = params.axes[1]
+        force = float(self._estimate.disturbance[1]) * z.torque_constant / z.resistance
+        return params.payload_mass - force / params.gravity
+
     def describe_design(self) -> Dict[str, str]:
         """Gains and closed-loop poles per axis, for diagnostics and docs."""
         out = {}

@@ -180,6 +180,7 @@ class CraneObserver:
             self._history.append(entry)
         self.stamp, self.x, self.d, self.modes = base[0], base[2].copy(), base[3].copy(), \
             base[4]
+        self._startup = [None if p is None else p.copy() for p in base[5]]
         for entry in entries[len(keep):]:
             self._process(entry[0], entry[1])
 
@@ -254,7 +255,8 @@ class CraneObserver:
             else:
                 self._correct(x, innovation, sigma)
                 self.stamp = stamp
-        self._history.append((stamp, y, self.x.copy(), self.d.copy(), self.modes))
+        self._history.append((stamp, y, self.x.copy(), self.d.copy(), self.modes,
+                              [None if p is None else p.copy() for p in self._startup]))
 
     def _correct(self, x: np.ndarray, innovation: np.ndarray, sigma: np.ndarray) -> None:
         modes = list(self.discrete.modes(x))

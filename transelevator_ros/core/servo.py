@@ -65,7 +65,8 @@ class ServoSettings(NamedTuple):
     :param settle_position: m, |q - target| of a settled axis
     :param settle_velocity: m/s, |v| of a settled axis
     :param settle_time: s every axis stays settled before a goal counts as reached
-    :param settle_filter: s, time constant of the low-pass of the settle test
+    :param settle_filter: s, time constant of the low-pass of the settle test (at least
+        5 samples)
     :param tuning: LQR weights
     """
 
@@ -220,7 +221,8 @@ class AxisServo:
         """
         self.last_time = t
         if self.target is not None:
-            weight = min(self.settings.period / self.settings.settle_filter, 1.0)
+            span = max(self.settings.settle_filter, 5.0 * self.settings.period)
+            weight = self.settings.period / span
             if self.plan and t < self.plan[-1].end:
                 weight = 1.0  # the low-pass starts when the plan ends
             self.smoothed += weight * (np.array([state[0] - self.target, state[1]])

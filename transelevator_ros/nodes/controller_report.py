@@ -24,7 +24,6 @@ from trajectory_msgs.msg import JointTrajectory
 from ..core.controller import CraneController, Point
 from ..core.model import FREE, HELD_LOWER, HELD_UPPER
 from ..core.observer import Estimate
-from ..core.params import AXES
 
 GOAL_STATUS = 'goal'
 """Suffix of the controller's goal status name: ``<node>: goal``."""
@@ -91,7 +90,7 @@ def goal_status(node) -> List[DiagnosticStatus]:
             f'{q:.6f}' for q in estimate.position),
         'estimated velocity [m/s]': '' if estimate is None else ' '.join(
             f'{v:.6f}' for v in estimate.velocity),
-        'estimated payload [kg]': f'{payload_estimate(controller):.3f}',
+        'estimated payload [kg]': f'{controller.payload_estimate():.3f}',
         'told payload [kg]': f'{controller.model.params.payload_mass:.3f}',
         'simulated time [s]': f'{controller.time:.6f}',
         'commands sent': str(node.commands),
@@ -106,19 +105,3 @@ def goal_status(node) -> List[DiagnosticStatus]:
                               message=f'LQR at {1.0 / controller.settings.period:g} Hz')
     design.values = [KeyValue(key=k, value=v) for k, v in controller.describe_design().items()]
     return [goal, design]
-
-
-def payload_estimate(controller: CraneController) -> float:
-    """
-    Payload (kg) the lift's disturbance estimate implies: told + ``-d km / (R g)``.
-
-    A heavier load than told pulls the lift down, which the observer sees as a negative
-    input disturbance ``d`` (V) on z; ``d km / R`` is that force (eq. 23 with i = U/R).
-    """
-    estimate = controller.estimate
-    params = controller.model.params
-    z = params.axes[AXES.index('z')]
-    if estimate is None or params.gravity <= 0.0:
-        return params.payload_mass
-    force = float(estimate.disturbance[AXES.index('z')]) * z.torque_constant / z.resistance
-    return params.payload_mass - force / params.gravity
