@@ -25,7 +25,7 @@ import pytest
 from ros_helpers import make_executor, node_process, ros_context, spin_until, stop_process
 
 DEADLINE = 900.0
-"""s of wall time for one condition (a 10 s move takes about 30 s of wall time unloaded)."""
+"""s of wall time for one condition (the 10 s move takes 10-30 s of wall time)."""
 
 TARGET = (0.30, 0.20, 0.02)
 TOLERANCE = 0.5e-3
@@ -84,7 +84,8 @@ class Probe:
 def crane():
     """Start a lockstep sim_node at 1 kHz, controller_node, observer_node; yield a probe."""
     sim = node_process('sim_node', '-p', 'lockstep:=true', '-p', 'publish_rate:=1000.0',
-                       '-p', 'command_timeout:=0.5', '-p', 'sensor_noise_std:=0.002')
+                       '-p', 'command_timeout:=0.5', '-p', 'sensor_noise_std:=0.002',
+                       args=('--executor', 'events'))
     controller = node_process('controller_node')
     observer = node_process('observer_node', '-r',
                             'estimated_joint_states:=observer/estimated_joint_states')

@@ -42,6 +42,10 @@ from .min_time import minimum_time
 from .params import TranselevatorParams
 
 
+CONTACT_GAP = 1e-9
+"""m: closer than this to a stop counts as on it."""
+
+
 class CycleSpec(NamedTuple):
     """Where the shelf is and what the load weighs (m, kg)."""
 
@@ -122,9 +126,14 @@ def leg_positions(legs: List[Leg], home=(0.0, 0.0, 0.0)) -> List[Tuple[float, fl
 
 
 def contact_speed(states: np.ndarray, upper) -> float:
-    """Largest |v| (m/s) just before an axis reaches a stop, in true states (n, 9)."""
+    """
+    Return the largest |v| (m/s) just before an axis reaches a stop, in true states (n, 9).
+
+    An axis within 1 nm of a stop is on it (the simulator's event step may leave it a
+    rounding error away, at rest).
+    """
     q, v = states[:, 0::3], states[:, 1::3]
-    on_stop = (q <= 0.0) | (q >= np.asarray(upper))
+    on_stop = (q <= CONTACT_GAP) | (q >= np.asarray(upper) - CONTACT_GAP)
     arrives = on_stop[1:] & ~on_stop[:-1]
     speeds = np.abs(v[:-1][arrives])
     return float(speeds.max()) if speeds.size else 0.0

@@ -233,7 +233,7 @@ class AxisServo:
             return self.seat_voltage(self.seat)
         if self.stop_target and mode == (HELD_LOWER if self.stop_target < 0 else HELD_UPPER):
             self.held_count += 1
-            if self.held_count >= self.settings.seat_samples:
+            if self.held_count >= self.settings.seat_samples and t >= self.planned_end():
                 self.seat, self.plan, self.xi = self.stop_target, [], 0.0
                 return self.seat_voltage(self.seat)
         else:

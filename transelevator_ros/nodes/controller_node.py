@@ -46,13 +46,17 @@ from .crane_config import (crane_model, crane_table, crane_values, declare, reje
 from .observer_node import EstimatorPipeline, joint_state_of, observer_table
 from .qos import command_qos, output_qos
 from .sim_parameters import Declaration, StartupError
-from .spinning import make_executor, non_ros_arguments, spin
+from .spinning import EXECUTORS, make_executor, non_ros_arguments, spin
 from ..core.controller import CraneController, GoalError
 from ..core.observer import Estimate
 from ..core.params import ParameterError
 from ..core.servo import ServoSettings
 
 CONTROLLER_NODE_NAME = 'transelevator_controller'
+
+DEFAULT_EXECUTOR = 'events'
+"""Measured (docs/controller.md): at 1 kHz the EventsExecutor needs half the CPU of the
+SingleThreadedExecutor (0.48 against 1.07 s of CPU per simulated second)."""
 
 KICK_AFTER = 1.0
 """s of wall time without a sample after which the last command is sent again (it starts
@@ -168,8 +172,15 @@ class TranselevatorController(Node):
     def _on_estimate(self, estimate: Estimate, stamp) -> None:
         self._last_sample_wall = time.monotonic()
         u = [float(v) for v in self.controller.step(estimate)]
-        self._send(u)
-        self._estimates.publish(joint_state_of(estimate, self.controller.joint_names, stamp))
+        try:
+            self._send(u)
+            if self.pipeline is not None:
+                self._estimates.publish(joint_state_of(estimate, self.controller.joint_names,
+                                                       stamp))
+        except Exception:  # noqa: B902  rclpy's RCLError has no public name
+            if self.context.ok():
+                raise
+            return  # shutting down: the publishers' context is gone
         self._report_if_arrived()
 
     def _on_external(self, message: JointState) -> None:
@@ -223,9 +234,17 @@ class TranselevatorController(Node):
 
 
 def main(args=None) -> int:
-    """Run controller_node until SIGINT/SIGTERM (0); 1 if it cannot start."""
-    if any(a in ('-h', '--help') for a in non_ros_arguments(args, sys.argv)):
-        print('usage: controller_node [--ros-args -p NAME:=VALUE ...]\n\nReference position '
+    """Run controller_node until SIGINT/SIGTERM (0); 1 if it cannot start, 2 bad usage."""
+    own = non_ros_arguments(args, sys.argv)
+    executor = DEFAULT_EXECUTOR
+    if len(own) == 2 and own[0] == '--executor' and own[1] in EXECUTORS:
+        executor, own = own[1], []
+    if own and not any(a in ('-h', '--help') for a in own):
+        print(f'controller_node: unknown arguments {own}', file=sys.stderr)
+        return 2
+    if any(a in ('-h', '--help') for a in own):
+        print('usage: controller_node [--executor {events,single}] [--ros-args -p NAME:=VALUE '
+              '...]\n\nReference position '
               'controller of the transelevator: joint_trajectory in, voltage_cmd out '
               '(docs/controller.md).\n\nparameters: those of the crane (as sim_node) and\n'
               + '\n'.join(f'  {d.name} = {d.default!r}: {d.descriptor.description}'
@@ -236,7 +255,7 @@ def main(args=None) -> int:
     status = 0
     try:
         node = TranselevatorController()
-        spin([node], make_executor('single'))
+        spin([node], make_executor(executor))
     except StartupError as exc:
         rclpy.logging.get_logger(CONTROLLER_NODE_NAME).fatal(f'cannot start: {exc}')
         status = 1

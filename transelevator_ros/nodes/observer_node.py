@@ -40,7 +40,7 @@ from .crane_config import (crane_model, crane_table, crane_values, declare, reje
                            SimFollower)
 from .qos import applied_qos, output_qos
 from .sim_parameters import Declaration, StartupError
-from .spinning import make_executor, non_ros_arguments, spin
+from .spinning import EXECUTORS, make_executor, non_ros_arguments, spin
 from ..core.control_design import ObserverTuning
 from ..core.model import FREE, HELD_LOWER
 from ..core.observer import CraneObserver, Estimate
@@ -195,8 +195,12 @@ class TranselevatorObserver(Node):
         return reject_or_accept(lambda: crane_model(values))
 
     def _publish(self, estimate: Estimate, stamp) -> None:
-        self._publisher.publish(joint_state_of(estimate, self.get_parameter('joint_names').value,
-                                               stamp))
+        message = joint_state_of(estimate, self.get_parameter('joint_names').value, stamp)
+        try:
+            self._publisher.publish(message)
+        except Exception:  # noqa: B902  rclpy's RCLError has no public name
+            if self.context.ok():
+                raise  # not the shutdown race: a real error
 
     def _report(self) -> None:
         message = DiagnosticArray()
@@ -211,9 +215,17 @@ class TranselevatorObserver(Node):
 
 
 def main(args=None) -> int:
-    """Run observer_node until SIGINT/SIGTERM (0); 1 if it cannot start."""
-    if any(a in ('-h', '--help') for a in non_ros_arguments(args, sys.argv)):
-        print('usage: observer_node [--ros-args -p NAME:=VALUE ...]\n\nKalman filter of the '
+    """Run observer_node until SIGINT/SIGTERM (0); 1 if it cannot start, 2 bad usage."""
+    own = non_ros_arguments(args, sys.argv)
+    executor = 'events'
+    if len(own) == 2 and own[0] == '--executor' and own[1] in EXECUTORS:
+        executor, own = own[1], []
+    if own and not any(a in ('-h', '--help') for a in own):
+        print(f'observer_node: unknown arguments {own}', file=sys.stderr)
+        return 2
+    if own:
+        print('usage: observer_node [--executor {events,single}] [--ros-args -p NAME:=VALUE '
+              '...]\n\nKalman filter of the '
               'transelevator: pot_voltages + applied_voltages in, estimated_joint_states out '
               '(docs/controller.md).\n\nparameters: those of the crane (as sim_node) and\n'
               + '\n'.join(f'  {d.name} = {d.default!r}: {d.descriptor.description}'
@@ -224,7 +236,7 @@ def main(args=None) -> int:
     status = 0
     try:
         node = TranselevatorObserver()
-        spin([node], make_executor('single'))
+        spin([node], make_executor(executor))
     except StartupError as exc:
         rclpy.logging.get_logger(OBSERVER_NODE_NAME).fatal(f'cannot start: {exc}')
         status = 1

@@ -194,7 +194,9 @@ def run(driver: CycleDriver, spec: CycleSpec) -> dict:
         status = driver.run_leg(leg.targets)
         arrival, begin = float(status['arrival [s]']), float(status['goal start [s]'])
         end = [q if t is None else t for q, t in zip(start, leg.targets)]
-        error, kind = driver.dwell_error(driver.sim_time(), end)
+        # the dwell starts at the report (settled for settle_time), never on older samples
+        since = max(float(status['simulated time [s]']), arrival)
+        error, kind = driver.dwell_error(since, end)
         bound = leg_bound(params, start, leg, limits)
         entry = {'leg': leg.name, 'time': arrival - begin, 'bound': bound,
                  'ratio': (arrival - begin) / bound if bound else None,
