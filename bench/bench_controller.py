@@ -25,7 +25,9 @@ Run from the source tree: ``python bench/bench_controller.py [--payload 5] [--sk
    is reported reached), the fastest arrival at a stop; the observer's position and
    velocity RMSE against the true state over the whole cycle.
 2. The same at publish (= control) rates of 100, 250, 500 and 1000 Hz, with 5 mV.
-3. Over DDS, as separate processes: sim_node in lockstep at 1 kHz, controller_node,
+3. Over DDS, paced in real time at 250, 500 and 1000 Hz (5 mV): one goal, its final error
+   and the CPU of controller_node and sim_node in % of one core.
+4. Over DDS, as separate processes: sim_node in lockstep at 1 kHz, controller_node,
    storage_cycle, with the default sensor and with 5 mV; the cycle's report and the CPU
    time of controller_node and sim_node per simulated second (what real time at that rate
    needs, in % of one core), with the wall time of the run.
@@ -151,27 +153,91 @@ def over_dds(noise: float, payload: float) -> None:
               f'second at 1 kHz')
 
 
+def paced(rate: float, noise: float) -> None:
+    """Real time (real_time_factor 1) at ``rate``: one goal, final error, CPU per second."""
+    import rclpy
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from transelevator_ros.nodes.qos import lossless_qos
+
+    env = dict(os.environ, PYTHONUNBUFFERED='1')
+    python = sys.executable
+    sim = subprocess.Popen([python, '-m', 'transelevator_ros.nodes.sim_node', '--executor',
+                            'events', '--ros-args', '-p', f'publish_rate:={rate}',
+                            '-p', f'sensor_noise_std:={noise}'], env=env, cwd=ROOT,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    controller = subprocess.Popen([python, '-m', 'transelevator_ros.nodes.controller_node'],
+                                  env=env, cwd=ROOT, stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.DEVNULL)
+    target = np.array([0.05, 0.12, 0.08])
+    rclpy.init()
+    node = Node('bench_paced')
+    joints = {}
+    node.create_subscription(JointState, 'joint_states', lambda m: joints.__setitem__(
+        m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, np.array(m.position)),
+        lossless_qos())
+    goals = node.create_publisher(JointTrajectory, 'joint_trajectory', 10)
+
+    def spin_until(predicate, limit=120.0):
+        deadline = time.monotonic() + limit
+        while not predicate() and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        return predicate()
+    try:
+        ok = spin_until(lambda: goals.get_subscription_count() > 0 and len(joints) > rate * 3)
+        start = max(joints)
+        before = {p.pid: cpu_seconds(p.pid) for p in (sim, controller)}
+        message = JointTrajectory(joint_names=['x_travel', 'z_lift', 'y_fork'])
+        message.points = [JointTrajectoryPoint(positions=[float(q) for q in target])]
+        goals.publish(message)
+        ok = ok and spin_until(lambda: max(joints) > start + 4.0)
+        used = {p.pid: cpu_seconds(p.pid) - before[p.pid] for p in (sim, controller)}
+        span = max(joints) - start
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        for process in (controller, sim):
+            process.send_signal(2)
+            process.wait(timeout=30)
+    held = np.array([q for t, q in joints.items() if t > start + 3.5])
+    error = np.abs(held.mean(axis=0) - target) if ok and held.size else [float('nan')] * 3
+    print(f'    {rate:6g} Hz  final error x z y ' + ' '.join(f'{e * 1e3:.3f}' for e in error)
+          + f' mm; CPU per second: controller_node {100 * used[controller.pid] / span:.0f} %, '
+          f'sim_node {100 * used[sim.pid] / span:.0f} % of one core')
+
+
 def main() -> int:
     """Run the benchmark sections."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--payload', type=float, default=5.0, help='load of the cycle (kg)')
     parser.add_argument('--skip-ros', action='store_true', help='only the in-process part')
+    parser.add_argument('--skip-process', action='store_true', help='skip the in-process part')
+    parser.add_argument('--paced-only', action='store_true', help='over DDS: only paced runs')
     options = parser.parse_args()
     print(f'storage cycle (shelf at x 0.30 m, z 0.20 m, fork 0.20 m, lift 0.03 m, '
           f'{options.payload:g} kg), bound = minimum_time of core.min_time per leg')
-    for noise in (0.0, NOISE):
-        print(f'  in process, 1 kHz, sensor_noise_std {noise * 1e3:g} mV:')
-        in_process(noise, options.payload)
-    print(f'  control rate, in process, {NOISE * 1e3:g} mV: rate  worst final error  ratio  '
-          'observer position RMSE x z y (mm)')
-    for rate in (100.0, 250.0, 500.0, 1000.0):
-        worst, ratio, position, _ = in_process(NOISE, options.payload, rate, show=False)
-        print(f'    {rate:6g} Hz  {worst * 1e3:.3f} mm  {ratio:.4f}  '
-              + ' '.join(f'{v * 1e3:.4f}' for v in position))
+    if not options.skip_process:
+        for noise in (0.0, NOISE):
+            print(f'  in process, 1 kHz, sensor_noise_std {noise * 1e3:g} mV:')
+            in_process(noise, options.payload)
+        print(f'  control rate, in process, {NOISE * 1e3:g} mV: rate  worst final error  ratio'
+              '  observer position RMSE x z y (mm)')
+        for rate in (100.0, 250.0, 500.0, 1000.0):
+            worst, ratio, position, _ = in_process(NOISE, options.payload, rate, show=False)
+            print(f'    {rate:6g} Hz  {worst * 1e3:.3f} mm  {ratio:.4f}  '
+                  + ' '.join(f'{v * 1e3:.4f}' for v in position))
     if options.skip_ros:
         return 0
     domain, _lock = take_domain()
     os.environ['ROS_DOMAIN_ID'] = str(domain)
+    print(f'  paced, real time, both nodes on the EventsExecutor, {NOISE * 1e3:g} mV, one goal '
+          '(0.05, 0.12, 0.08) m from home, error averaged over 0.5 s after 3.5 s:')
+    for rate in (250.0, 500.0, 1000.0):
+        paced(rate, NOISE)
+    if options.paced_only:
+        return 0
     for noise in (0.0, NOISE):
         print(f'  over DDS (domain {domain}), lockstep 1 kHz, sensor_noise_std '
               f'{noise * 1e3:g} mV:')

@@ -70,15 +70,21 @@ class ServoTuning(NamedTuple):
     """
     Bryson weights of the LQR per axis (x, z, y): errors that cost as much as ``voltage``.
 
-    :param position: m
+    The lift's are ~20 times looser than the others: a volt moves it ~20 times harder
+    (0.49 m/s per V at 0 kg), and with the travel's weights its loop would cross over near
+    300 rad/s, where the 1-3 ms a paced simulator takes to apply a command already costs
+    the phase margin.  With these the loops stay stable for any input delay up to 3 ms, at
+    sample periods of 1, 2 and 4 ms and payloads 0, 5 and 10 kg (docs/controller.md).
+
+    :param position: m, per axis
     :param velocity: m/s, per axis
-    :param integral: m s
+    :param integral: m s, per axis
     :param voltage: V (the share of the limit feedback may use)
     """
 
-    position: float = 1e-3
-    velocity: Tuple[float, float, float] = (0.03, 3.0, 2.0)
-    integral: float = 5e-5
+    position: Tuple[float, float, float] = (1e-3, 2e-2, 1e-3)
+    velocity: Tuple[float, float, float] = (0.03, 1.0, 2.0)
+    integral: Tuple[float, float, float] = (5e-5, 5e-4, 5e-5)
     voltage: float = 24.0
 
 
@@ -141,8 +147,8 @@ def servo_gain(model: TranselevatorModel, axis: int, period: float,
     b = np.r_[bd, 0.0].reshape(4, 1)
     ax = model.params.axes[axis]
     current = tuning.voltage / ax.resistance
-    q = np.diag([tuning.position ** -2, tuning.velocity[axis] ** -2, current ** -2,
-                 tuning.integral ** -2])
+    q = np.diag([tuning.position[axis] ** -2, tuning.velocity[axis] ** -2, current ** -2,
+                 tuning.integral[axis] ** -2])
     r = np.array([[tuning.voltage ** -2]])
     cost = solve_discrete_are(a, b, q, r)
     gain = np.linalg.solve(r + b.T @ cost @ b, b.T @ cost @ a).reshape(4)
