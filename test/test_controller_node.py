@@ -137,3 +137,23 @@ def test_the_observer_node_estimates_the_positions_it_never_reads(crane):
     errors = np.array([probe.observed[t] - probe.joints[t] for t in common])
     # 2 mV of sensor noise is 0.25-0.4 mm of raw position noise; the estimate is far closer
     assert np.sqrt(np.mean(errors ** 2, axis=0)).max() < 1e-4
+
+
+def test_an_external_estimate_is_read_by_name_and_a_still_axis_on_a_stop_counts_as_held():
+    from sensor_msgs.msg import JointState
+
+    from transelevator_ros.core.controller import CraneController
+    from transelevator_ros.core.model import FREE, HELD_LOWER, HELD_UPPER, TranselevatorModel
+    from transelevator_ros.nodes.controller_report import estimate_of
+
+    controller = CraneController(TranselevatorModel())
+    message = JointState(name=['y_fork', 'x_travel', 'z_lift'], position=[0.23, 0.0, 0.1],
+                         velocity=[0.0, 0.0, 0.2], effort=[0.5, 0.0, 100.0])
+    message.header.stamp.sec, message.header.stamp.nanosec = 3, 500
+    estimate = estimate_of(message, controller)
+    assert estimate.stamp == 3_000_000_500
+    assert list(estimate.position) == [0.0, 0.1, 0.23]
+    assert estimate.modes == (HELD_LOWER, FREE, HELD_UPPER)
+    assert estimate.current[1] == pytest.approx(100.0 / 1e3)
+    with pytest.raises(ValueError, match='lacks'):
+        estimate_of(JointState(name=['x_travel'], position=[0.0], velocity=[0.0]), controller)

@@ -42,7 +42,7 @@ from .min_time import minimum_time
 from .params import TranselevatorParams
 
 
-CONTACT_GAP = 1e-9
+CONTACT_GAP = 1e-6
 """m: closer than this to a stop counts as on it."""
 
 
@@ -129,7 +129,7 @@ def contact_speed(states: np.ndarray, upper) -> float:
     """
     Return the largest |v| (m/s) just before an axis reaches a stop, in true states (n, 9).
 
-    An axis within 1 nm of a stop is on it (the simulator's event step may leave it a
+    An axis within 1 um of a stop is on it (the simulator's event step may leave it a
     rounding error away, at rest).
     """
     q, v = states[:, 0::3], states[:, 1::3]

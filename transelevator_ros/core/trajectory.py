@@ -239,39 +239,24 @@ def hold_reference(model, axis: int, start: float, period: float, q: float) -> A
     return AxisReference(start, period, [[q, 0.0, c.balance]], [hold], hold, 'hold')
 
 
-def sample_arcs(model, axis: int, start: float, period: float, s0,
-                arcs: Sequence[Arc]) -> AxisReference:
+def sample_arcs(model, axis: int, start: float, period: float, s0, arcs: Sequence[Arc],
+                target=None, limit: float = math.inf) -> AxisReference:
     """
-    Sample bang-bang ``arcs`` from ``s0`` on the grid: exact states, average voltages.
+    Sample bang-bang ``arcs`` from ``s0`` on the grid, consistent with the sampled model.
 
-    The state at each grid time comes from the exact solution of the arcs; the
-    feed-forward of a sample is the mean of the arc voltages over it (a switch rarely falls
-    on the grid; feedback takes up the small difference).
+    The feed-forward of a sample is the mean of the arc voltages over it (a switch rarely
+    falls on the grid), and the reference states are the exact ZOH step of the axis under
+    those voltages, so a plant equal to the model follows them with no feedback at all.
+    The averaging leaves the end a little off ``target`` (q, v, i); the last three voltages
+    are then solved so that the sampled model lands on it exactly (a third-order axis is
+    reachable in three steps), when that keeps them within ``limit``.
     """
     c = axis_constants(model, axis)
-    matrix = model.augmented_axis_matrix(axis, FREE)
     hold = c.resistance * c.balance
     total = sum(arc.duration for arc in arcs)
     n = int(math.ceil(total / period - 1e-9)) + 1
     times = np.arange(n) * period
     edges = np.concatenate(([0.0], np.cumsum([arc.duration for arc in arcs])))
-    states = np.empty((n, 3))
-    step = expm(matrix * period)
-    arc_start = np.asarray(s0, dtype=float)
-    j = 0
-    for index, arc in enumerate(arcs):
-        first = int(math.ceil(edges[index] / period - 1e-12))
-        last = min(int(math.floor(edges[index + 1] / period - 1e-12)), n - 1)
-        if first <= last:
-            z = (expm(matrix * (first * period - edges[index]))
-                 @ np.r_[arc_start, arc.voltage, 1.0])[:3]
-            offset = step[:3, 3] * arc.voltage + step[:3, 4]
-            for k in range(first, last + 1):
-                states[k] = z
-                z = step[:3, :3] @ z + offset
-            j = max(j, last + 1)
-        arc_start = (expm(matrix * arc.duration) @ np.r_[arc_start, arc.voltage, 1.0])[:3]
-    states[j:] = arc_start
     voltages = np.empty(n)
     for k in range(n):
         low, high = times[k], times[k] + period
@@ -282,7 +267,32 @@ def sample_arcs(model, axis: int, start: float, period: float, s0,
                 energy += overlap * arc.voltage
         energy += max(0.0, high - max(low, total)) * hold
         voltages[k] = energy / period
+    step = expm(model.augmented_axis_matrix(axis, FREE) * period)
+    a, b, f = step[:3, :3], step[:3, 3], step[:3, 4]
+    if target is not None and n >= 4:
+        _land_exactly(a, b, f, np.asarray(s0, dtype=float), voltages, np.asarray(target), limit)
+    states = np.empty((n, 3))
+    states[0] = s0
+    for k in range(n - 1):
+        states[k + 1] = a @ states[k] + b * voltages[k] + f
     return AxisReference(start, period, states, voltages, hold, 'move')
+
+
+def _land_exactly(a, b, f, s0, voltages, target, limit) -> None:
+    """Replace the last three of ``voltages`` (n) so that the sampled model ends on target."""
+    n = voltages.size
+    x = s0.copy()
+    for k in range(n - 4):
+        x = a @ x + b * voltages[k] + f
+    # x[n-1] = a^3 x + [a^2 b, a b, b] u + (a^2 + a + 1) f
+    reach = np.column_stack((a @ a @ b, a @ b, b))
+    free = a @ a @ a @ x + (a @ a + a + np.eye(3)) @ f
+    try:
+        u = np.linalg.solve(reach, target - free)
+    except np.linalg.LinAlgError:
+        return
+    if np.all(np.abs(u) <= limit):
+        voltages[n - 4:n - 1] = u
 
 
 def move_reference(model, axis: int, start: float, period: float, s0, q1: float,
@@ -291,7 +301,8 @@ def move_reference(model, axis: int, start: float, period: float, s0, q1: float,
     arcs = time_optimal_arcs(model, axis, s0, q1, u_max, v1)
     if not arcs:
         return hold_reference(model, axis, start, period, q1)
-    reference = sample_arcs(model, axis, start, period, s0, arcs)
+    target = (q1, v1, axis_constants(model, axis).balance)
+    reference = sample_arcs(model, axis, start, period, s0, arcs, target, u_max / 0.97)
     reference.final_voltage = axis_constants(model, axis).steady_voltage(v1)
     return reference
 

@@ -53,6 +53,10 @@ from ..core.params import flat_parameter_names, TranselevatorParams
 from ..core.settings import SIM_NODE_NAME
 
 
+QUIET = 0.3
+"""s of wall time without a new sample after which the paused simulator counts as still."""
+
+
 class CycleError(RuntimeError):
     """A leg that could not be run (refused, timed out, no controller)."""
 
@@ -135,6 +139,7 @@ class CycleDriver(Node):
         paused = self.pause.wait_for_service(timeout_sec=5.0)
         if paused:
             self.call(self.pause.call_async(SetBool.Request(data=True)), 'pause')
+            self._wait_caught_up()
         for client, who in ((self.sim_parameters, 'simulator'),
                             (self.controller_parameters, 'controller')):
             if not client.wait_for_services(timeout_sec=10.0):
@@ -146,6 +151,25 @@ class CycleDriver(Node):
                                  f'{results.results[0].reason}')
         if paused:
             self.call(self.pause.call_async(SetBool.Request(data=False)), 'resume')
+
+    def _wait_caught_up(self) -> None:
+        """
+        Wait until the controller has taken the last sample of the paused simulator.
+
+        The new payload then applies, for the controller's observer as for the simulator,
+        from that sample on.
+        """
+        def estimate_time():
+            stamp = self.estimate.header.stamp if self.estimate is not None else None
+            return -1.0 if stamp is None else stamp.sec + stamp.nanosec * 1e-9
+        quiet = {'time': self.sim_time(), 'since': time.monotonic()}
+
+        def settled():
+            if self.sim_time() != quiet['time']:
+                quiet.update(time=self.sim_time(), since=time.monotonic())
+            return (time.monotonic() - quiet['since'] > QUIET
+                    and abs(estimate_time() - self.sim_time()) < 1e-9)
+        self.spin_until(settled, 'the controller to take the last sample')
 
     def run_leg(self, targets) -> Dict[str, str]:
         """Send one point and wait for the controller to report it reached."""
