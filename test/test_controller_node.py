@@ -135,8 +135,11 @@ def test_the_observer_node_estimates_the_positions_it_never_reads(crane):
     assert spin_until(executor, lambda: len(probe.observed) > 1000, DEADLINE)
     common = sorted(set(probe.observed) & set(probe.joints))[200:]
     errors = np.array([probe.observed[t] - probe.joints[t] for t in common])
-    # 2 mV of sensor noise is 0.25-0.4 mm of raw position noise; the estimate is far closer
-    assert np.sqrt(np.mean(errors ** 2, axis=0)).max() < 1e-4
+    # 2 mV of sensor noise is 0.38, 0.25 and 0.23 mm of raw position noise (x z y)
+    from transelevator_ros.core.model import TranselevatorModel
+    model = TranselevatorModel()
+    raw = 0.002 / np.array([model.C[k, 3 * k] for k in range(3)])
+    assert np.all(np.sqrt(np.mean(errors ** 2, axis=0)) < 0.4 * raw)
 
 
 def test_an_external_estimate_is_read_by_name_and_a_still_axis_on_a_stop_counts_as_held():

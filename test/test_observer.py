@@ -123,6 +123,9 @@ def test_a_jump_of_the_machine_reinitialises_the_filter():
     for k in range(10):
         observer.update(k * 1_000_000, scale * np.array([0.2, 0.0, 0.1]))
     observer.update(10_000_000, scale * np.array([0.05, 0.0, 0.1]))
+    assert observer.resets == 0  # one sample could be an input record still on its way
+    for k in range(11, 15):
+        observer.update(k * 1_000_000, scale * np.array([0.05, 0.0, 0.1]))
     assert observer.resets == 1
     assert observer.estimate().position[0] == pytest.approx(0.05)
 

@@ -52,7 +52,11 @@ INPUT_RECORDS = 256
 """Input changes kept beyond the replay history (older ones are dropped in batches)."""
 
 RESET_JUMP = 0.025
-"""m: an innovation this large (and over 50 standard deviations) is a reset: re-initialise."""
+"""m: an innovation this large (and over 50 standard deviations) ..."""
+
+RESET_SAMPLES = 5
+"""... in this many samples in a row is a reset of the machine: re-initialise.  (One such
+sample is more likely an input record still on its way: the replay will correct it.)"""
 
 
 class Estimate(NamedTuple):
@@ -100,6 +104,7 @@ class CraneObserver:
         self.replays = 0
         self.resets = 0
         self.late_inputs = 0
+        self._jumps = 0
         self.set_model(model)
 
     # --- configuration -----------------------------------------------------------------------
@@ -248,8 +253,10 @@ class CraneObserver:
             x = self._predict(stamp)
             innovation = y - self.scale * x[0::3]
             sigma = np.sqrt(self.variance)
-            if np.any((np.abs(innovation) > 50.0 * sigma)
-                      & (np.abs(innovation) / self.scale > RESET_JUMP)):
+            jump = np.any((np.abs(innovation) > 50.0 * sigma)
+                          & (np.abs(innovation) / self.scale > RESET_JUMP))
+            self._jumps = self._jumps + 1 if jump else 0
+            if self._jumps >= RESET_SAMPLES:
                 self.resets += 1
                 self.initialise(stamp, y)
             else:

@@ -104,11 +104,11 @@ class EstimatorPipeline:
         # applied first: when both are ready, the executor takes the input record first
         self._applied = node.create_subscription(Vector3Stamped, 'applied_voltages',
                                                  self._on_applied, applied_qos())
-        # newest sample only: a node that falls behind skips to it rather than answering
-        # stale ones (the filter predicts over the gap); in lockstep there is one at a time
+        # a deep queue: samples and input records are then taken in the order the simulator
+        # sent them (a shallow one would let a newer sample overtake the inputs before it)
         self._pots = node.create_subscription(
             Vector3Stamped, 'pot_voltages', self._on_pot,
-            QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+            QoSProfile(depth=output_qos().depth, reliability=ReliabilityPolicy.RELIABLE))
 
     def tuning(self) -> ObserverTuning:
         """Return the process-noise choices from the node's parameters."""
