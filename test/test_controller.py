@@ -150,7 +150,7 @@ def test_a_command_applied_one_physics_step_late_still_reaches_the_point():
     assert np.all(np.abs(final_error(loop, target)) < TOLERANCE)
 
 
-@pytest.mark.parametrize('rate', [250.0, 500.0])
+@pytest.mark.parametrize('rate', [100.0, 250.0, 500.0])
 def test_slower_control_rates_still_reach_the_point(rate):
     loop = ClosedLoop(config=LoopConfig(publish_rate=rate, sensor_noise_std=0.005))
     target = (0.04, 0.15, 0.1)

@@ -247,9 +247,10 @@ def sample_arcs(model, axis: int, start: float, period: float, s0, arcs: Sequenc
     The feed-forward of a sample is the mean of the arc voltages over it (a switch rarely
     falls on the grid), and the reference states are the exact ZOH step of the axis under
     those voltages, so a plant equal to the model follows them with no feedback at all.
-    The averaging leaves the end a little off ``target`` (q, v, i); the last three voltages
-    are then solved so that the sampled model lands on it exactly (a third-order axis is
-    reachable in three steps), when that keeps them within ``limit``.
+    The averaging leaves the end a little off ``target`` (q, v, i); the last voltages (three
+    to eight, the fewest that stay within ``limit``) are then corrected, least-norm, so that
+    the sampled model lands on it exactly (a third-order axis is reachable in three steps).
+    Where none fits (a very coarse grid), the last state is set to the target.
     """
     c = axis_constants(model, axis)
     hold = c.resistance * c.balance
@@ -269,30 +270,42 @@ def sample_arcs(model, axis: int, start: float, period: float, s0, arcs: Sequenc
         voltages[k] = energy / period
     step = expm(model.augmented_axis_matrix(axis, FREE) * period)
     a, b, f = step[:3, :3], step[:3, 3], step[:3, 4]
-    if target is not None and n >= 4:
-        _land_exactly(a, b, f, np.asarray(s0, dtype=float), voltages, np.asarray(target), limit)
+    landed = target is not None and n >= 4 and _land_exactly(
+        a, b, f, np.asarray(s0, dtype=float), voltages, np.asarray(target), limit)
     states = np.empty((n, 3))
     states[0] = s0
     for k in range(n - 1):
         states[k + 1] = a @ states[k] + b * voltages[k] + f
+    if target is not None and not landed:
+        states[-1] = target  # too coarse a grid to land: the reference ends on it anyway
     return AxisReference(start, period, states, voltages, hold, 'move')
 
 
-def _land_exactly(a, b, f, s0, voltages, target, limit) -> None:
-    """Replace the last three of ``voltages`` (n) so that the sampled model ends on target."""
+def _land_exactly(a, b, f, s0, voltages, target, limit) -> bool:
+    """
+    Correct the last voltages (fewest of 3-8) so that the sampled model ends on ``target``.
+
+    The correction is the least-norm one that lands exactly; the first that keeps every
+    voltage within ``limit`` is applied.  Return whether one was.
+    """
     n = voltages.size
-    x = s0.copy()
-    for k in range(n - 4):
-        x = a @ x + b * voltages[k] + f
-    # x[n-1] = a^3 x + [a^2 b, a b, b] u + (a^2 + a + 1) f
-    reach = np.column_stack((a @ a @ b, a @ b, b))
-    free = a @ a @ a @ x + (a @ a + a + np.eye(3)) @ f
-    try:
-        u = np.linalg.solve(reach, target - free)
-    except np.linalg.LinAlgError:
-        return
-    if np.all(np.abs(u) <= limit):
-        voltages[n - 4:n - 1] = u
+    states = [s0]
+    for k in range(n - 1):
+        states.append(a @ states[-1] + b * voltages[k] + f)
+    miss = target - states[-1]
+    # the effect on the end state of a change of voltage k is a^(n-2-k) b
+    columns = [b]
+    for _ in range(min(8, n - 1) - 1):
+        columns.append(a @ columns[-1])
+    for m in range(3, min(8, n - 1) + 1):
+        reach = np.column_stack(columns[:m][::-1])  # voltages n-1-m .. n-2
+        change = np.linalg.pinv(reach) @ miss
+        corrected = voltages[n - 1 - m:n - 1] + change
+        if np.all(np.abs(corrected) <= limit) and np.allclose(reach @ change, miss,
+                                                              atol=1e-12):
+            voltages[n - 1 - m:n - 1] = corrected
+            return True
+    return False
 
 
 def move_reference(model, axis: int, start: float, period: float, s0, q1: float,
