@@ -296,6 +296,7 @@ class TranselevatorSimulator(Node):
                and time.monotonic() < deadline and self.context.ok()):
             if not self._publish_until(self._horizon, BATCH):
                 self.core.advance_to(self._horizon)
+                self.outputs.publish_applied(self.core.drain_applied())
         if self._paused or self.core.step >= self._horizon:
             self._tick_timer.cancel()
 
