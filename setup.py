@@ -47,5 +47,8 @@ setup(
             'validator_node = transelevator_ros.nodes.validator_node:main',
             'analyze = transelevator_ros.tools.analyze:main',
         ],
+        # the pytest plugin (fixtures transelevator_sim, transelevator_sim_factory, ros_domain):
+        # loaded in every pytest run of the environment, it imports nothing until used
+        'pytest11': ['transelevator_ros = transelevator_ros.testing.plugin'],
     },
 )

@@ -12,7 +12,14 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Shared helpers of the node tests: private rclpy contexts, spinning, node subprocesses."""
+"""
+Helpers of the node tests that the public testing API does not cover.
+
+Cranes are started and driven through :mod:`transelevator_ros.testing` (the fixtures of its
+pytest plugin); here: a private rclpy Context and spinning for tests with nodes of their own,
+any node module as a subprocess (the validator), bag writing for test data, and the offline
+reference of a recorded run.
+"""
 
 import contextlib
 import os
@@ -23,7 +30,6 @@ import time
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 
 
 @contextlib.contextmanager
@@ -45,18 +51,6 @@ def spin_until(executor, predicate, timeout: float, step: float = 0.01) -> bool:
             return True
         executor.spin_once(timeout_sec=step)
     return bool(predicate())
-
-
-def spin_for(executor, duration: float, step: float = 0.01) -> None:
-    """Spin ``executor`` for ``duration`` s of wall time."""
-    deadline = time.monotonic() + duration
-    while time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=min(step, max(deadline - time.monotonic(), 0.0)))
-
-
-def make_executor(context) -> SingleThreadedExecutor:
-    """Return a SingleThreadedExecutor on ``context``."""
-    return SingleThreadedExecutor(context=context)
 
 
 def node_process(module: str, *ros_args: str, args=(), env=None, **popen) -> subprocess.Popen:
@@ -111,118 +105,48 @@ def write_float64_bag(path, series, storage='mcap'):
                                                      float64.__msgtype__))
 
 
-class SimProbe:
+def offline_reference(applied, end: float, initial_position=(0.0, 0.0, 0.0), start: float = 0.0,
+                      physics_rate: float = 1000.0):
     """
-    A test node talking to one sim_node over its topics and services (records arrivals).
+    Run the offline simulator on a crane's applied record from ``start`` to ``end`` (s).
 
-    :param context: the rclpy Context
-    :param namespace: the sim_node's namespace ('' for the root)
-    :param depth: history depth of the output subscriptions
-    :param use_sim_time: run the probe's clock on /clock
+    ``applied`` are :class:`~transelevator_ros.testing.VectorSample` records (U1 U2 U3 from
+    their stamp on), the honest record of the inputs; the run starts at rest at
+    ``initial_position`` at ``start``.  Returns a function: simulated time -> state (9,).
     """
+    import numpy as np
 
-    def __init__(self, context, namespace='', depth=1000, use_sim_time=False):
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.node import Node
-        from rclpy.parameter import Parameter
-        from rclpy.parameter_client import AsyncParameterClient
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from rosgraph_msgs.msg import Clock
-        from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64
-        from std_srvs.srv import SetBool, Trigger
+    from transelevator_ros.core.model import TranselevatorModel
+    from transelevator_ros.tools.simulate import InputSchedule, run
 
-        from transelevator_ros.nodes.qos import command_qos
+    dt = 1.0 / physics_rate
+    first = round(start * physics_rate)
+    records = [(round(r.t * physics_rate) - first, r.values) for r in applied
+               if round(r.t * physics_rate) >= first]
+    if not records or records[0][0] > 0:
+        records.insert(0, (0, (0.0, 0.0, 0.0)))
+    times = np.array([step * dt for step, _ in records])
+    values = np.array([u for _, u in records], dtype=float)
+    steps = round(end * physics_rate) - first
+    result = run(TranselevatorModel(), InputSchedule(times, values), steps * dt, dt,
+                 initial_position)
 
-        self.node = Node('sim_probe', namespace=namespace or '/', context=context,
-                         parameter_overrides=[Parameter('use_sim_time', value=use_sim_time)])
-        reliable = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
-        self.pot = [[], [], []]
-        self.joints = []
-        self.clock = []
-        self.diagnostics = []
-        self.commands = [self.node.create_publisher(Float64, f'{axis}/voltage_cmd',
-                                                    command_qos()) for axis in 'xzy']
-        self._subscriptions = [
-            self.node.create_subscription(
-                Float64, f'{axis}/pot_voltage',
-                lambda msg, k=k: self.pot[k].append((time.monotonic(), msg.data)), reliable)
-            for k, axis in enumerate('xzy')]
-        self._subscriptions.append(self.node.create_subscription(
-            JointState, 'joint_states',
-            lambda msg: self.joints.append((time.monotonic(), msg)), reliable))
-        self._subscriptions.append(self.node.create_subscription(
-            Clock, '/clock', lambda msg: self.clock.append((time.monotonic(), msg)),
-            QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)))
-        self._subscriptions.append(self.node.create_subscription(
-            DiagnosticArray, '/diagnostics',
-            lambda msg: self.diagnostics.append((time.monotonic(), msg)), 100))
-        self.reset_client = self.node.create_client(Trigger, 'reset')
-        self.pause_client = self.node.create_client(SetBool, 'pause')
-        sim_name = (namespace.rstrip('/') if namespace else '') + '/transelevator_sim'
-        self.parameters = AsyncParameterClient(self.node, sim_name)
-        self._float64 = Float64
-        self._trigger = Trigger
-        self._set_bool = SetBool
+    def state_at(t: float):
+        return result.states[round(t * physics_rate) - first]
+    return state_at
 
-    def clear(self):
-        """Forget everything recorded so far."""
-        for series in self.pot:
-            series.clear()
-        self.joints.clear()
-        self.clock.clear()
-        self.diagnostics.clear()
 
-    def send(self, axis: int, value: float):
-        """Publish ``value`` V on the command topic of ``axis`` (0 x, 1 z, 2 y)."""
-        self.commands[axis].publish(self._float64(data=float(value)))
+def suspend_for(sim, seconds: float) -> None:
+    """
+    Stop the sim process for ``seconds`` of wall time (SIGSTOP), the client spinning meanwhile.
 
-    def wait_connected(self, executor, timeout=30.0) -> bool:
-        """Spin until outputs arrive and every command topic has a subscriber."""
-        return spin_until(executor, lambda: (
-            self.joints and all(p.get_subscription_count() > 0 for p in self.commands)
-            and self.reset_client.service_is_ready() and self.pause_client.service_is_ready()),
-            timeout)
-
-    def call(self, executor, client, request, timeout=30.0):
-        """Call a service and spin until it answers; return the response (None on timeout)."""
-        future = client.call_async(request)
-        spin_until(executor, future.done, timeout)
-        return future.result() if future.done() else None
-
-    def reset(self, executor, timeout=30.0):
-        """Call the sim's reset service; return the response."""
-        return self.call(executor, self.reset_client, self._trigger.Request(), timeout)
-
-    def pause(self, executor, paused: bool, timeout=30.0):
-        """Call the sim's pause service; return the response."""
-        return self.call(executor, self.pause_client, self._set_bool.Request(data=paused),
-                         timeout)
-
-    def set_parameters(self, executor, parameters, atomically=False, timeout=30.0):
-        """Set parameters of the sim over its parameter services; return the results."""
-        if not self.parameters.wait_for_services(timeout_sec=0.0):
-            spin_until(executor, lambda: self.parameters.services_are_ready(), timeout)
-        call = (self.parameters.set_parameters_atomically if atomically
-                else self.parameters.set_parameters)
-        future = call(parameters)
-        spin_until(executor, future.done, timeout)
-        return future.result() if future.done() else None
-
-    def get_parameters(self, executor, names, timeout=30.0):
-        """Get parameter values of the sim; return the list of ParameterValue messages."""
-        future = self.parameters.get_parameters(names)
-        spin_until(executor, future.done, timeout)
-        return future.result().values if future.done() else None
-
-    def latest_diagnostics(self, name_suffix: str):
-        """Return (key-value dict, level) of the latest status whose name ends in the suffix."""
-        for _, message in reversed(self.diagnostics):
-            for status in message.status:
-                if status.name.endswith(name_suffix):
-                    return {kv.key: kv.value for kv in status.values}, status.level
-        return None, None
-
-    def destroy(self):
-        """Destroy the probe node."""
-        self.node.destroy_node()
+    A stimulus, not a synchronisation: the paced sim falls behind the wall clock by at least
+    that much, whatever the load.
+    """
+    sim.process.suspend()
+    try:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            sim.executor.spin_once(timeout_sec=min(0.05, max(deadline - time.monotonic(), 0.0)))
+    finally:
+        sim.process.resume()

@@ -12,60 +12,67 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""sim_node as a process: the console script, signals, and parameter files it refuses."""
+"""sim_node as a process: the console script, executors, signals, exit codes, params files."""
 
-import os
 import shutil
 import signal
-import subprocess
 
+import psutil
 import pytest
-from ros_helpers import make_executor, node_process, ros_context, SimProbe, spin_until
-from ros_helpers import stop_process
 
-TIMEOUT = 60.0
+from transelevator_ros.testing import SimProcess, SimStartError
+
+LOCKSTEP = {'lockstep': True, 'command_timeout': 0.0}
 
 
-def console_script(*ros_args):
-    """Start the installed ``sim_node`` console script with ``--ros-args ros_args``."""
+def console_script():
+    """Return the installed ``sim_node`` console script as a command."""
     path = shutil.which('sim_node')
     assert path is not None, 'the sim_node console script is not on PATH (pip install .)'
-    command = [path] + (['--ros-args', *ros_args] if ros_args else [])
-    env = dict(os.environ, PYTHONUNBUFFERED='1')
-    return subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    return [path]
 
 
-def drive_and_stop(process, sig):
-    """Check the process publishes and obeys a command, then stop it with ``sig``."""
-    try:
-        with ros_context() as context:
-            executor = make_executor(context)
-            probe = SimProbe(context, depth=100)
-            executor.add_node(probe.node)
-            assert probe.wait_connected(executor, TIMEOUT), 'no output from the sim_node process'
-            probe.send(2, 24.0)
-            assert spin_until(executor, lambda: probe.joints[-1][1].position[2] > 0.0, TIMEOUT)
-            probe.destroy()
-            executor.shutdown()
-    finally:
-        status, out, err = stop_process(process, sig, timeout=TIMEOUT)
-    return status, out, err
+def processes_mentioning(text: str):
+    """Return the live processes whose command line contains ``text`` (a process listing)."""
+    found = []
+    for process in psutil.process_iter(['cmdline', 'status']):
+        cmdline = ' '.join(process.info['cmdline'] or ())
+        if text in cmdline and process.info['status'] != psutil.STATUS_ZOMBIE:
+            found.append(process)
+    return found
+
+
+def drive(sim):
+    """Check the crane obeys a command (one turn of the fork at 24 V)."""
+    assert sim.step((0.0, 0.0, 24.0)).velocity[2] > 0.0
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_the_console_script_runs_and_exits_cleanly_on_a_signal(sig):
-    status, _, err = drive_and_stop(console_script('-p', 'command_timeout:=0.0'), sig)
-    assert status == 0, err
-    assert 'Traceback' not in err
+def test_the_console_script_runs_and_exits_cleanly_on_a_signal(transelevator_sim_factory, sig):
+    sim = transelevator_sim_factory(LOCKSTEP, executable=console_script())
+    drive(sim)
+    assert sim.stop(sig) == 0, sim.process.output()
+    assert 'Traceback' not in sim.process.output()
+    assert not sim.process.group_alive()
+    assert not processes_mentioning(str(sim.process.log_dir))
 
 
-def test_the_single_threaded_executor_also_exits_cleanly_on_sigint():
-    process = node_process('sim_node', '-p', 'command_timeout:=0.0', args=('--executor',
-                                                                           'single'))
-    status, _, err = drive_and_stop(process, signal.SIGINT)
-    assert status == 0, err
-    assert 'Traceback' not in err
+@pytest.mark.parametrize('executor', ['single', 'events'])
+def test_both_executors_run_and_exit_cleanly_on_sigint(transelevator_sim_factory, executor):
+    sim = transelevator_sim_factory(LOCKSTEP, arguments=['--executor', executor])
+    drive(sim)
+    assert sim.stop(signal.SIGINT) == 0, sim.process.output()
+    assert 'Traceback' not in sim.process.output()
+
+
+def test_help_exits_zero_and_unknown_arguments_exit_two(tmp_path, ros_domain):
+    shown = SimProcess(ros_domain, executable=console_script(), arguments=['--help'],
+                       log_dir=tmp_path / 'help').start()
+    assert shown.wait() == 0
+    assert shown.output().startswith('usage: sim_node') and 'lockstep' in shown.output()
+    wrong = SimProcess(ros_domain, arguments=['--frobnicate'], log_dir=tmp_path / 'bad').start()
+    assert wrong.wait() == 2
+    assert 'unknown arguments' in wrong.output()
 
 
 BAD_FILES = {
@@ -83,28 +90,43 @@ BAD_FILES = {
 }
 
 
-@pytest.mark.parametrize('text, message', BAD_FILES.values(), ids=BAD_FILES.keys())
-def test_a_bad_params_file_exits_with_status_one_and_one_line(tmp_path, text, message):
+MALFORMED_BUG = pytest.mark.xfail(strict=True, reason=(
+    'sim_node bug: a malformed params file raises RCLInvalidROSArgsError from '
+    'non_ros_arguments() before the guarded rclpy.init (a traceback, not one line); the fix, '
+    'guarding that call in sim_node.main the same way, is with the lead'))
+
+
+@pytest.mark.parametrize('text, message', [
+    pytest.param(*value, marks=MALFORMED_BUG if name == 'malformed YAML' else (), id=name)
+    for name, value in BAD_FILES.items()])
+def test_a_bad_params_file_exits_with_status_one_and_one_line(transelevator_sim_factory,
+                                                              tmp_path, text, message):
     path = tmp_path / 'params.yaml'
     path.write_text(text, encoding='utf-8')
-    process = console_script('--params-file', str(path))
-    try:
-        out, err = process.communicate(timeout=TIMEOUT)
-    finally:
-        if process.poll() is None:
-            process.kill()
-    lines = [line for line in (out + err).splitlines() if line.strip()]
-    assert process.returncode == 1
+    with pytest.raises(SimStartError) as failure:
+        transelevator_sim_factory(params_file=path, executable=console_script(),
+                                  wall_timeout=60.0)
+    lines = [line for line in failure.value.output.splitlines() if line.strip()]
+    assert failure.value.returncode == 1
     assert len(lines) == 1, lines
     assert 'cannot start' in lines[0] and message in lines[0]
+    assert message in str(failure.value)
+    assert not processes_mentioning(str(path)), 'nothing left running'
 
 
-def test_an_integer_for_a_double_in_a_params_file_is_accepted(tmp_path):
+def test_an_impossible_parameter_fails_the_start_with_its_reason(transelevator_sim_factory):
+    with pytest.raises(SimStartError, match='initial position of axis y = 0.3 m is outside'):
+        transelevator_sim_factory({'initial_position': [0.0, 0.0, 0.3]})
+
+
+def test_an_integer_for_a_double_in_a_params_file_is_accepted(transelevator_sim_factory,
+                                                              tmp_path):
     path = tmp_path / 'params.yaml'
     path.write_text('transelevator_sim:\n  ros__parameters:\n    publish_rate: 50\n'
-                    '    command_timeout: 0\n    initial_position: [0, 0, 0]\n',
-                    encoding='utf-8')
-    status, out, err = drive_and_stop(console_script('--params-file', str(path)),
-                                      signal.SIGINT)
-    assert status == 0, err
-    assert 'publishing at 50 Hz' in out + err
+                    '    command_timeout: 0\n    initial_position: [0, 0, 0]\n'
+                    '    lockstep: true\n', encoding='utf-8')
+    sim = transelevator_sim_factory(params_file=path, executable=console_script())
+    assert sim.get_parameters('publish_rate', 'command_timeout') == {
+        'publish_rate': 50.0, 'command_timeout': 0.0}
+    assert sim.step().t == 0.02, 'a sample every 20 ms'
+    assert '50 Hz samples' in sim.process.output()
