@@ -90,15 +90,7 @@ BAD_FILES = {
 }
 
 
-MALFORMED_BUG = pytest.mark.xfail(strict=True, reason=(
-    'sim_node bug: a malformed params file raises RCLInvalidROSArgsError from '
-    'non_ros_arguments() before the guarded rclpy.init (a traceback, not one line); the fix, '
-    'guarding that call in sim_node.main the same way, is with the lead'))
-
-
-@pytest.mark.parametrize('text, message', [
-    pytest.param(*value, marks=MALFORMED_BUG if name == 'malformed YAML' else (), id=name)
-    for name, value in BAD_FILES.items()])
+@pytest.mark.parametrize('text, message', BAD_FILES.values(), ids=BAD_FILES.keys())
 def test_a_bad_params_file_exits_with_status_one_and_one_line(transelevator_sim_factory,
                                                               tmp_path, text, message):
     path = tmp_path / 'params.yaml'
