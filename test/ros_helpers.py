@@ -119,6 +119,8 @@ def offline_reference(applied, end: float, initial_position=(0.0, 0.0, 0.0), sta
     from transelevator_ros.core.model import TranselevatorModel
     from transelevator_ros.tools.simulate import InputSchedule, run
 
+    stamps = [r.stamp for r in applied]
+    assert stamps == sorted(stamps), 'applied_voltages records arrived out of order'
     dt = 1.0 / physics_rate
     first = round(start * physics_rate)
     records = [(round(r.t * physics_rate) - first, r.values) for r in applied

@@ -102,5 +102,5 @@ def test_turn_taking_over_dds_equals_the_same_closed_loop_run_on_the_core(
         expected.append((step + 20, tuple(state[0::3]), tuple(state[1::3]),
                          tuple(state[2::3] * km)))
     got = [(round(s.stamp / 1e6),) + (s.position, s.velocity, s.effort) for s in recorded[2:]]
-    assert got == [e for e in expected[1:]], 'bit for bit: lockstep adds nothing of its own'
+    assert got == expected[1:], 'bit for bit: lockstep adds nothing of its own'
     assert recorded[0].position == recorded[1].position == expected[0][1]

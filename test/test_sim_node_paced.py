@@ -29,6 +29,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from ros_helpers import offline_reference, suspend_for
 
+from transelevator_ros.testing import between
+
 
 PAPER_U = (14.0, 10.0, 4.0)
 PERIOD_NS = 10_000_000
@@ -41,9 +43,17 @@ def on_grid(samples):
 
 
 def assert_follows_the_applied_record(sim):
-    """Every sample received equals the offline simulator run on the applied record."""
-    state_at = offline_reference(sim.applied, sim.time)
-    for sample in sim.states:
+    """
+    Every sample received equals the offline simulator run on the applied record.
+
+    The record of a change comes before the samples after it, but on another topic: the
+    comparison stops 0.3 s of simulated time before the latest sample received, so that every
+    record it needs has arrived.
+    """
+    end = sim.time
+    sim.wait_until(end + 0.3)
+    state_at = offline_reference(sim.applied, end)
+    for sample in between(sim.states, until=end):
         expected = state_at(sample.t)
         np.testing.assert_allclose(sample.position, expected[0::3], rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(sample.velocity, expected[1::3], rtol=1e-9, atol=1e-12)

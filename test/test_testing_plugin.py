@@ -55,7 +55,7 @@ def alive(pid: int) -> bool:
         return False
 
 
-PROBE = '''
+PROBE = """
 import json, os, sys
 
 def test_record_what_is_loaded(pytestconfig):
@@ -64,7 +64,7 @@ def test_record_what_is_loaded(pytestconfig):
     with open(os.environ['PROBE_OUT'], 'w') as out:
         json.dump({'modules': sorted(sys.modules), 'environ': dict(os.environ),
                    'plugins': plugins}, out)
-'''
+"""
 
 
 def probe_runs(tmp_path):
@@ -89,9 +89,9 @@ def test_the_plugin_loads_in_any_pytest_run_and_imports_nothing_until_used(tmp_p
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "transelevator_ros/__init__.py sets OPENBLAS_NUM_THREADS=1 in os.environ, so loading the "
-    "plugin changes it for every pytest run of the environment; the fix proposed to the lead "
-    "moves that pin into the nodes and tools packages, which the plugin never imports"))
+    'transelevator_ros/__init__.py sets OPENBLAS_NUM_THREADS=1 in os.environ, so loading the '
+    'plugin changes it for every pytest run of the environment; the fix proposed to the lead '
+    'moves that pin into the nodes and tools packages, which the plugin never imports'))
 def test_the_plugin_leaves_the_environment_of_other_test_runs_alone(tmp_path):
     loaded, blocked = probe_runs(tmp_path)
     changed = {name for name in set(loaded['environ']) | set(blocked['environ'])
@@ -107,7 +107,7 @@ def test_the_fixtures_and_the_marker_are_documented_to_pytest(tmp_path):
     assert 'transelevator_sim(parameters=None' in inner_pytest(tmp_path, '--markers').stdout
 
 
-FAILING = '''
+FAILING = """
 import pytest
 
 @pytest.mark.transelevator_sim({'lockstep': True})
@@ -122,7 +122,7 @@ def test_interrupted_by_an_error(transelevator_sim_factory):
     with open('sim2.pid', 'w') as out:
         out.write(str(sim.process.pid))
     raise RuntimeError('an error in the test')
-'''
+"""
 
 
 def test_the_fixture_stops_the_sim_when_the_test_fails(tmp_path):
@@ -171,7 +171,7 @@ def test_domain_ids_are_exclusive_across_processes_and_fresh_within_one():
     assert other != mine
     release_domain_id(other)
     assert allocate_domain_id() not in (mine, other), 'an ID not handed out yet comes first'
-    script = textwrap.dedent(f'''
+    script = textwrap.dedent(f"""
         import fcntl
         from transelevator_ros.testing.domains import allocate_domain_id
         handle = open({str(LOCK_DIR / f'{mine}.lock')!r}, 'w')
@@ -180,7 +180,7 @@ def test_domain_ids_are_exclusive_across_processes_and_fresh_within_one():
             print('locked')
         except OSError:
             print('held', allocate_domain_id())
-    ''')
+    """)
     out = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
                          timeout=60, check=True).stdout.split()
     assert out[0] == 'held' and int(out[1]) != mine, 'another process cannot take it'

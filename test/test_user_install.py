@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parent.parent
 OWN = ('transelevator_ros', 'pip', '__pycache__')
 """Entries of this environment's site-packages not linked into the user's venv."""
 
-USER_TEST = '''
+USER_TEST = """
 import os
 
 import pytest
@@ -50,7 +50,7 @@ def test_my_crane_puts_the_fork_out(transelevator_sim):
         out.write(f'{sim.process.pid}\\n{transelevator_ros.__file__}\\n')
     last = sim.advance(0.5, (0.0, 0.0, 24.0))
     assert last.t == 0.5 and last.position[2] == 0.23
-'''
+"""
 
 
 def own(name: str) -> bool:
@@ -86,7 +86,7 @@ def run(command, **kwargs):
 
 @pytest.fixture(scope='module')
 def user_venv(tmp_path_factory):
-    """A fresh venv with only this package pip-installed beside the ROS wheels."""
+    """Build a fresh venv with only this package pip-installed beside the ROS wheels."""
     base = tmp_path_factory.mktemp('user')
     venv = base / 'venv'
     run([sys.executable, '-m', 'venv', str(venv)])
@@ -111,7 +111,7 @@ def user_venv(tmp_path_factory):
 
 
 def clean_env():
-    """This environment without anything that points into it (the user's own shell)."""
+    """Return this environment less what points into it (as in the user's own shell)."""
     env = dict(os.environ)
     for name in ('PYTHONPATH', 'AMENT_PREFIX_PATH', 'PYTEST_ADDOPTS', 'LD_LIBRARY_PATH',
                  '_ROS_WHEELS_BOOTSTRAP_COMPLETE', 'VIRTUAL_ENV', 'OPENBLAS_NUM_THREADS'):
@@ -119,8 +119,8 @@ def clean_env():
     return env
 
 
-def test_a_users_test_outside_the_repository_passes_and_leaves_no_process(user_venv,
-                                                                           tmp_path):
+def test_a_users_test_outside_the_repository_passes_and_leaves_no_process(
+        user_venv, tmp_path):
     project = tmp_path / 'my_project'
     project.mkdir()
     (project / 'test_my_crane.py').write_text(USER_TEST)

@@ -23,6 +23,7 @@ saying what was awaited and where simulated time stood.  Lockstep driving is in
 :mod:`transelevator_ros.testing.lockstep`.
 """
 
+import itertools
 from typing import List, Optional, Sequence, Union
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -51,7 +52,7 @@ from ..nodes.qos import command_qos, lossless_qos, schedule_qos
 DEFAULT_WALL_TIMEOUT = 90.0
 """s of wall time any one wait may take before it fails the test (the machine may be loaded)."""
 
-_clients = 0
+_CLIENT_NUMBERS = itertools.count(1)
 
 
 def _axis_index(axis: Union[int, str]) -> int:
@@ -73,8 +74,6 @@ class SimClient(WaitingMixin, ServicesMixin, LockstepMixin):
     """
 
     def __init__(self, process: SimProcess, wall_timeout: float = DEFAULT_WALL_TIMEOUT):
-        global _clients
-        _clients += 1
         self.process = process
         self.domain_id = process.domain_id
         self.namespace = process.namespace.rstrip('/') if process.namespace else ''
@@ -94,7 +93,7 @@ class SimClient(WaitingMixin, ServicesMixin, LockstepMixin):
         self.context = Context()
         with environment(isolation_overrides(self.domain_id)):
             rclpy.init(context=self.context, domain_id=self.domain_id)
-        self.node = Node(f'transelevator_test_client_{_clients}',
+        self.node = Node(f'transelevator_test_client_{next(_CLIENT_NUMBERS)}',
                          namespace=self.namespace or '/', context=self.context,
                          start_parameter_services=False, enable_rosout=False)
         self.executor = SingleThreadedExecutor(context=self.context)

@@ -91,36 +91,12 @@ class LockstepMixin:
         """
         self._require_lockstep('run_schedule()')
         start = self._latest_step()
-        points = sorted(((max(step_of_time(t, self.physics_rate), start),
-                          tuple(float(v) for v in values)) for t, values in schedule),
-                        key=lambda point: point[0])
         final = self.grid.first_after(step_of_time(until, self.physics_rate) - 1)
         if final <= start:
             return self.states[-1]
-        ratio = self.physics_rate / self.publish_rate
-        window_steps = max(1, round(int(window) * ratio))
-        state = {'edge': start, 'k': 0, 'i': 0, 'held': tuple(self.latest_applied)}
-
-        def send_window() -> None:
-            state['k'] += 1
-            edge = min(final, self.grid.first_after(start + state['k'] * window_steps - 1))
-            while state['i'] < len(points) and points[state['i']][0] <= edge:
-                step, values = points[state['i']]
-                self._send_at_ns(self._stamp_of_step(step), values)
-                state['held'] = values
-                state['i'] += 1
-            self._send_at_ns(self._stamp_of_step(edge), state['held'])
-            state['edge'] = edge
-
-        def done() -> bool:
-            latest = self._latest_step()
-            if latest >= final:
-                return True
-            if state['edge'] < final and latest >= state['edge'] - window_steps // 2:
-                send_window()
-            return False
-        send_window()
-        self._progress_wait(done, f'lockstep schedule to {until:g} s')
+        windows = _Windows(self, schedule, start, final, window)
+        windows.send_next()
+        self._progress_wait(windows.done, f'lockstep schedule to {until:g} s')
         return self.wait_for_step(final)
 
     def start_turns(self, *nodes) -> Optional[float]:
@@ -140,3 +116,40 @@ class LockstepMixin:
         self.node.destroy_subscription(self.diagnostics_subscription)
         self.diagnostics_subscription = self.wait_matched()
         return self.reset()
+
+
+class _Windows:
+    """A schedule sent a window at a time: the change points, then a boundary holding."""
+
+    def __init__(self, client, schedule, start: int, final: int, window: int):
+        self.client = client
+        self.points = sorted(((max(step_of_time(t, client.physics_rate), start),
+                               tuple(float(v) for v in values)) for t, values in schedule),
+                             key=lambda point: point[0])
+        self.start, self.final = start, final
+        self.window = max(1, round(int(window) * client.physics_rate / client.publish_rate))
+        self.edge, self.count, self.next_point = start, 0, 0
+        self.held = tuple(client.latest_applied)
+
+    def send_next(self) -> None:
+        """Send the next window: its change points, then the boundary at its edge."""
+        self.count += 1
+        client = self.client
+        edge = min(self.final,
+                   client.grid.first_after(self.start + self.count * self.window - 1))
+        while self.next_point < len(self.points) and self.points[self.next_point][0] <= edge:
+            step, values = self.points[self.next_point]
+            client._send_at_ns(client._stamp_of_step(step), values)
+            self.held = values
+            self.next_point += 1
+        client._send_at_ns(client._stamp_of_step(edge), self.held)
+        self.edge = edge
+
+    def done(self) -> bool:
+        """Whether the final sample is in; send the next window when half of this one is."""
+        latest = self.client._latest_step()
+        if latest >= self.final:
+            return True
+        if self.edge < self.final and latest >= self.edge - self.window // 2:
+            self.send_next()
+        return False

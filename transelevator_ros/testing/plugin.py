@@ -24,16 +24,17 @@ Fixtures:
 - ``transelevator_sim``: one sim_node process on a domain of the test's own, connected
   (:class:`~transelevator_ros.testing.client.SimClient`); options from the
   ``@pytest.mark.transelevator_sim(parameters, **options)`` marker;
-- ``transelevator_sim_factory``: call it to start cranes (same options); all stopped at the end;
+- ``transelevator_sim_factory``: call it to start cranes (same options), each on a new domain
+  unless given ``domain_id``; all stopped at the end;
 - ``ros_domain``: a domain ID of the test's own, with ROS_DOMAIN_ID and loopback discovery set
   in ``os.environ`` for the test (for nodes the test starts itself).
 """
 
 import pytest
 
-MARKER = ('transelevator_sim(parameters=None, **options): parameters (flat names to values) and '
-          'options (params_file, namespace, wall_timeout, executable, arguments, env) of the '
-          'transelevator_sim fixture')
+MARKER = ('transelevator_sim(parameters=None, **options): sim_node parameters (flat names to '
+          'values) and options (params_file, namespace, domain_id, wall_timeout, executable, '
+          'arguments, env) of the transelevator_sim fixture (docs/testing.md)')
 
 
 def pytest_configure(config):
