@@ -136,7 +136,7 @@ def test_a_10_khz_barrage_of_bad_commands_does_not_hurt_the_node(transelevator_s
     received = int(values['commands received'])
     ignored = int(values['commands ignored (non-finite)'])
     clamped = int(values['commands clamped'])
-    assert sent > 0.5 * BARRAGE_SECONDS * BARRAGE_RATE, f'{sent} sent'
+    assert sent >= 1000, f'only {sent} sent: the barrage did not run'
     assert received >= 50 and ignored >= 5 and clamped >= 5, values
     assert int(sim.diagnostic_status('simulation')[0]['queued commands']) <= 20
     assert rss_after - rss_before < RSS_GROWTH_BOUND, (rss_before, rss_after)

@@ -79,7 +79,7 @@ def test_pause_freezes_simulated_time_and_resume_continues_on_the_grid(transelev
     sim.wait_for(lambda: len(sim.states) >= 10, sim_timeout=5.0)
     message = sim.pause(True)
     frozen = float(message.split('at simulated time ')[1].split()[0])
-    values, _ = sim.next_diagnostic_status('simulation', count=3)
+    values, _ = sim.next_diagnostic_status('simulation', count=3, since=frozen)
     assert values['paused'] == 'true' and float(values['simulated time [s]']) == frozen
     assert sim.time <= frozen + 1e-9, 'nothing published after the pause'
     assert 'already paused' in sim.pause(True)

@@ -88,6 +88,7 @@ class SimClient(WaitingMixin, ServicesMixin, LockstepMixin):
         self.diagnostics: List = []
         """Every /diagnostics message received (all cranes of the domain), raw."""
         self._extra_nodes: List[Node] = []
+        self._diagnostics_subscription = None
         self._stopped_status: Optional[int] = None
         self._closed = False
         self.context = Context()
@@ -151,6 +152,10 @@ class SimClient(WaitingMixin, ServicesMixin, LockstepMixin):
                 f'sim_node could not start (status {self.process.poll()}): '
                 f'{last_line(self.process.output())}', self.process.poll(),
                 self.process.output()) from exc
+        # before any service call: the sim's response writers must have matched this client's
+        # response readers, or a reply can be lost (a service being "ready" says only that
+        # this side has matched)
+        self.wait_matched()
         values = self.get_parameters('physics_rate', 'publish_rate', 'lockstep',
                                      'command_timeout')
         self.physics_rate = float(values['physics_rate'])
@@ -158,7 +163,6 @@ class SimClient(WaitingMixin, ServicesMixin, LockstepMixin):
         self.lockstep = bool(values['lockstep'])
         self.command_timeout = float(values['command_timeout'])
         self.grid = PublishGrid(self.physics_rate, self.publish_rate)
-        self.diagnostics_subscription = self.wait_matched()
         if self.lockstep:
             self.reset()
             # the start-up sample 0 may have arrived too (if this client was up first): it
@@ -167,26 +171,30 @@ class SimClient(WaitingMixin, ServicesMixin, LockstepMixin):
         else:
             self.spin_until(lambda: self.states, message='no first joint_states sample')
 
-    def wait_matched(self):
+    def wait_matched(self) -> None:
         """
         Make sure the sim has matched every reader of this Context created so far.
 
         Creates a new /diagnostics subscription and waits for a status of this sim on it:
         discovery data reaches the sim in the order the readers were created, so once this
-        last one is matched, so are the others (nodes added to the client included).  Returns
-        that subscription (it keeps recording into :attr:`diagnostics`).
+        last one is matched, so are the others (nodes added to the client included).  The new
+        subscription then records into :attr:`diagnostics` in place of the previous one.
         """
-        seen = []
+        probe = {'matched': False}
 
         def on_diagnostics(message):
-            self.diagnostics.append(message)
-            if self._status_of(message, 'simulation') is not None:
-                seen.append(True)
+            if probe['matched']:
+                self.diagnostics.append(message)
+            elif self._status_of(message, 'simulation') is not None:
+                probe['matched'] = True
         subscription = self.node.create_subscription(
             DiagnosticArray, '/diagnostics', on_diagnostics,
             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-        self.spin_until(lambda: seen, message='no /diagnostics from the sim (not matched)')
-        return subscription
+        self.spin_until(lambda: probe['matched'],
+                        message='no /diagnostics from the sim (it has not matched this client)')
+        if self._diagnostics_subscription is not None:
+            self.node.destroy_subscription(self._diagnostics_subscription)
+        self._diagnostics_subscription = subscription
 
     def add_node(self, node: Node) -> None:
         """Spin ``node`` (made with ``context=sim.context``) in every wait; destroyed at close."""

@@ -113,8 +113,7 @@ class LockstepMixin:
         self._require_lockstep('start_turns()')
         for node in nodes:
             self.add_node(node)
-        self.node.destroy_subscription(self.diagnostics_subscription)
-        self.diagnostics_subscription = self.wait_matched()
+        self.wait_matched()
         return self.reset()
 
 

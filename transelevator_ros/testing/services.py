@@ -21,7 +21,7 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from std_srvs.srv import SetBool, Trigger
 
 from .process import SimProcessError
-from .recording import NS_PER_S
+from .recording import NS_PER_S, stamp_ns
 
 RESET_TIME = re.compile(r'at simulated time ([0-9.]+) s')
 """How sim_node's reset and pause replies name the simulated time."""
@@ -40,26 +40,32 @@ class ServicesMixin:
         for message in reversed(self.diagnostics):
             status = self._status_of(message, suffix)
             if status is not None:
-                level = status.level
-                level = level[0] if isinstance(level, (bytes, bytearray)) else int(level)
-                return {kv.key: kv.value for kv in status.values}, level
+                return _values_and_level(status)
         return None, None
 
-    def next_diagnostic_status(self, suffix: str, count: int = 1):
+    def next_diagnostic_status(self, suffix: str, count: int = 1,
+                               since: Optional[float] = None):
         """
-        Wait for ``count`` new /diagnostics messages with this sim's ``suffix`` status.
+        Wait for ``count`` new /diagnostics messages of this sim stamped at ``since`` or later.
 
-        Returns ``(values, level)`` of the last, as :meth:`diagnostic_status`.  Diagnostics
-        come at ``diagnostics_rate`` of wall time (10 Hz from the fixture), also when the
-        crane is paused or waiting in lockstep.
+        A message's stamp is the simulated time the sim had reached when it wrote it, and
+        messages on /diagnostics may be taken after samples written later; so a status
+        stamped at or after ``since`` (default: the latest sample's time) describes the crane
+        as it was then or later.  Returns ``(values, level)`` of the last one, as
+        :meth:`diagnostic_status`.  Diagnostics come at ``diagnostics_rate`` of wall time
+        (10 Hz from the fixture), also while the crane is paused or waits in lockstep.
         """
         start = len(self.diagnostics)
+        low = round((self.time or 0.0) * NS_PER_S) if since is None else round(
+            since * NS_PER_S)
 
-        def arrived() -> bool:
-            return sum(self._status_of(m, suffix) is not None
-                       for m in self.diagnostics[start:]) >= count
-        self.spin_until(arrived, message=f'{count} new /diagnostics status {suffix!r}')
-        return self.diagnostic_status(suffix)
+        def matching():
+            return [m for m in self.diagnostics[start:]
+                    if stamp_ns(m) >= low and self._status_of(m, suffix) is not None]
+        self.spin_until(lambda: len(matching()) >= count,
+                        message=f'{count} new /diagnostics status {suffix!r} stamped at or '
+                                f'after {low / NS_PER_S:g} s')
+        return _values_and_level(self._status_of(matching()[-1], suffix))
 
     def _status_of(self, message, suffix: str):
         name = f'{self.fully_qualified_name}: {suffix}'
@@ -139,3 +145,10 @@ def _parameters(values) -> List[Parameter]:
     if isinstance(values, Mapping):
         return [Parameter(name, value=value) for name, value in values.items()]
     return list(values)
+
+
+def _values_and_level(status):
+    """Return a DiagnosticStatus as (key/value dict, level as an int)."""
+    level = status.level
+    level = level[0] if isinstance(level, (bytes, bytearray)) else int(level)
+    return {kv.key: kv.value for kv in status.values}, level
