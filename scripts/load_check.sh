@@ -31,7 +31,8 @@ stop_loops() {
   for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null; done
   pids=()
 }
-trap stop_loops EXIT INT TERM
+trap stop_loops EXIT
+trap 'exit 130' INT TERM  # (after the run in progress: Ctrl-C stops that one too)
 
 for _ in $(seq "$loops"); do
   ( while :; do :; done ) &
