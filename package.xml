@@ -20,11 +20,23 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <!-- launch/sim.launch.py and launch/validate.launch.py (full ROS 2 install only) -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>robot_state_publisher</exec_depend>
+  <exec_depend>rviz2</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- validator bags: rosbags from PyPI through its rosdep key -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- The validator writes its bags with the Python package mcap (PyPI: mcap), which has no
+       rosdep key: install it with `pip install mcap` (requirements/runtime.txt pins it);
+       without it validator_node stops at start naming it (or run it with write_bag:=false). -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
