@@ -30,6 +30,7 @@ import time
 
 import rclpy
 from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
 
 
 @contextlib.contextmanager
@@ -51,6 +52,11 @@ def spin_until(executor, predicate, timeout: float, step: float = 0.01) -> bool:
             return True
         executor.spin_once(timeout_sec=step)
     return bool(predicate())
+
+
+def make_executor(context) -> SingleThreadedExecutor:
+    """Return a SingleThreadedExecutor on ``context``."""
+    return SingleThreadedExecutor(context=context)
 
 
 def node_process(module: str, *ros_args: str, args=(), env=None, **popen) -> subprocess.Popen:

@@ -88,10 +88,6 @@ def test_the_plugin_loads_in_any_pytest_run_and_imports_nothing_until_used(tmp_p
     assert 'rclpy' not in loaded['modules'] and 'numpy' not in added
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'transelevator_ros/__init__.py sets OPENBLAS_NUM_THREADS=1 in os.environ, so loading the '
-    'plugin changes it for every pytest run of the environment; the fix proposed to the lead '
-    'moves that pin into the nodes and tools packages, which the plugin never imports'))
 def test_the_plugin_leaves_the_environment_of_other_test_runs_alone(tmp_path):
     loaded, blocked = probe_runs(tmp_path)
     changed = {name for name in set(loaded['environ']) | set(blocked['environ'])
