@@ -84,11 +84,14 @@ class SimClient(WaitingMixin, ServicesMixin, LockstepMixin):
         self.pots: List = []
         """Every ``pot_voltages`` sample received (Y1 Y2 Y3), as :class:`VectorSample`."""
         self.applied: List = []
-        """Every ``applied_voltages`` record received (U1 U2 U3), as :class:`VectorSample`."""
+        """Every ``applied_voltages`` record received (U1 U2 U3), as :class:`VectorSample`
+        (an exact repeat of the previous record, which says nothing new, is left out)."""
         self.diagnostics: List = []
         """Every /diagnostics message received (all cranes of the domain), raw."""
         self._extra_nodes: List[Node] = []
         self._diagnostics_subscription = None
+        self._sequence = {'states': 0, 'pots': 0}
+        """Publication sequence numbers of the latest samples received (per writer)."""
         self._stopped_status: Optional[int] = None
         self._closed = False
         self.context = Context()
@@ -112,16 +115,26 @@ class SimClient(WaitingMixin, ServicesMixin, LockstepMixin):
         # in the order the sim publishes them (applied record, pots, joint states): rclpy's
         # executor serves ready subscriptions in creation order, so once a joint_states sample
         # is taken, the messages the sim published before it are taken too
-        node.create_subscription(Vector3Stamped, 'applied_voltages',
-                                 lambda m: self.applied.append(vector_sample(m)),
+        node.create_subscription(Vector3Stamped, 'applied_voltages', self._on_applied,
                                  lossless_qos())
-        node.create_subscription(Vector3Stamped, 'pot_voltages',
-                                 lambda m: self.pots.append(vector_sample(m)), lossless_qos())
-        node.create_subscription(JointState, 'joint_states',
-                                 lambda m: self.states.append(joint_sample(m)), lossless_qos())
+        node.create_subscription(Vector3Stamped, 'pot_voltages', self._on_pots, lossless_qos())
+        node.create_subscription(JointState, 'joint_states', self._on_joints, lossless_qos())
         self._reset_client = node.create_client(Trigger, 'reset')
         self._pause_client = node.create_client(SetBool, 'pause')
         self._parameters = AsyncParameterClient(node, self.fully_qualified_name)
+
+    def _on_applied(self, message) -> None:
+        record = vector_sample(message)
+        if not self.applied or self.applied[-1] != record:  # a repeat says nothing new
+            self.applied.append(record)
+
+    def _on_pots(self, message, info) -> None:
+        self.pots.append(vector_sample(message))
+        self._sequence['pots'] = info['publication_sequence_number']
+
+    def _on_joints(self, message, info) -> None:
+        self.states.append(joint_sample(message))
+        self._sequence['states'] = info['publication_sequence_number']
 
     def connect(self, start_timeout: float = START_TIMEOUT) -> 'SimClient':
         """
@@ -164,12 +177,25 @@ class SimClient(WaitingMixin, ServicesMixin, LockstepMixin):
         self.command_timeout = float(values['command_timeout'])
         self.grid = PublishGrid(self.physics_rate, self.publish_rate)
         if self.lockstep:
-            self.reset()
-            # the start-up sample 0 may have arrived too (if this client was up first): it
-            # equals the reset sample, which alone is kept, so recordings start alike
-            del self.states[:-1], self.pots[:-1], self.applied[:-1]
+            self._reset_at_start()
         else:
             self.spin_until(lambda: self.states, message='no first joint_states sample')
+
+    def _reset_at_start(self) -> None:
+        """
+        Reset the waiting crane, so that every recording starts with the same sample 0.
+
+        sim_node published sample 0 at start, which this client got if it was up first.  The
+        reset republishes it (rest, 0 V, the noise restarted): it is the sample published after
+        the ``samples published`` the sim reported before the call, and alone is kept.
+        """
+        values, _ = self.diagnostic_status('simulation')
+        published = int(values['samples published'])
+        self.reset()
+        self.spin_until(lambda: self._sequence['states'] > published
+                        and self._sequence['pots'] > published,
+                        message='no sample of the reset state')
+        del self.states[:-1], self.pots[:-1], self.applied[:-1]
 
     def wait_matched(self) -> None:
         """
@@ -187,6 +213,8 @@ class SimClient(WaitingMixin, ServicesMixin, LockstepMixin):
                 self.diagnostics.append(message)
             elif self._status_of(message, 'simulation') is not None:
                 probe['matched'] = True
+                if self._diagnostics_subscription is None:  # else the old one records it
+                    self.diagnostics.append(message)
         subscription = self.node.create_subscription(
             DiagnosticArray, '/diagnostics', on_diagnostics,
             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
