@@ -38,6 +38,9 @@
   <!-- The validator writes its bags with the Python package mcap (PyPI: mcap), which has no
        rosdep key: install it with `pip install mcap` (requirements/runtime.txt pins it);
        without it validator_node stops at start naming it (or run it with write_bag:=false). -->
+  <!-- `transelevator simulate` writes CSV and Parquet with polars (PyPI: polars), which has no
+       rosdep key either: `pip install polars` (requirements/runtime.txt pins it); without it
+       CSV falls back to numpy's writer and Parquet is refused with a message naming polars. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

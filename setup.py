@@ -46,7 +46,7 @@ setup(
     description='Transelevator emulator and validator after Rubio et al. (2014).',
     license='Apache-2.0',
     tests_require=['pytest'],
-    extras_require={'test': ['pytest']},
+    extras_require={'test': ['pytest', 'hypothesis', 'psutil']},
     entry_points={
         'console_scripts': [
             'sim_node = transelevator_ros.nodes.sim_node:main',
@@ -56,5 +56,8 @@ setup(
             'storage_cycle = transelevator_ros.nodes.storage_cycle:main',
             'transelevator = transelevator_ros.tools.cli:main',
         ],
+        # the pytest plugin (fixtures transelevator_sim, transelevator_sim_factory, ros_domain):
+        # loaded in every pytest run of the environment, it imports nothing until used
+        'pytest11': ['transelevator_ros = transelevator_ros.testing.plugin'],
     },
 )

@@ -28,7 +28,7 @@ HEADER = ('# Copyright 2026 The transelevator_ros authors',
 
 
 def python_files():
-    for folder in ('transelevator_ros', 'test', 'bench'):
+    for folder in ('transelevator_ros', 'test', 'bench', 'examples'):
         yield from sorted((ROOT / folder).rglob('*.py'))
     yield ROOT / 'setup.py'
 

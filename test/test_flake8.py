@@ -25,7 +25,8 @@ ROOT = Path(__file__).resolve().parent.parent
 @pytest.mark.flake8
 @pytest.mark.linter
 def test_the_package_has_no_flake8_errors():
-    paths = [str(ROOT / name) for name in ('transelevator_ros', 'test', 'bench', 'setup.py')
+    paths = [str(ROOT / name)
+             for name in ('transelevator_ros', 'test', 'bench', 'examples', 'setup.py')
              if (ROOT / name).exists()]
     rc, errors = main_with_errors(argv=paths)
     assert rc == 0, f'Found {len(errors)} code style errors / warnings:\n' + '\n'.join(errors)

@@ -25,5 +25,5 @@ ROOT = Path(__file__).resolve().parent.parent
 @pytest.mark.linter
 @pytest.mark.pep257
 def test_the_package_follows_the_ros_docstring_convention():
-    rc = main(argv=[str(ROOT / 'transelevator_ros'), str(ROOT / 'test')])
+    rc = main(argv=[str(ROOT / name) for name in ('transelevator_ros', 'test', 'examples')])
     assert rc == 0, 'Found code style errors / warnings'
