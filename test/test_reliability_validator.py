@@ -22,22 +22,21 @@ The validator when its peers or its own process fail (issue 6, validator side).
   here: nothing on close (there is no close), so the bag directory has no metadata.yaml and
   the MCAP file no summary/footer, and rosbags refuses to open either.  The validator writes
   MCAP chunks of 32 KiB straight to the OS, so the chunks on disk hold everything but the
-  last chunk (about 1 s of a 100 Hz simulator) before the kill, and ``recover_bag``
+  last chunk (under a second of a 100 Hz simulator) before the kill, and ``recover_bag``
   (mcap's StreamReader) rebuilds a readable bag from them.
 """
 
 import signal
-import time
 
 import pytest
-from ros_helpers import node_process, stop_process
+from ros_helpers import node_process, ros_context, stop_process
 from rosbags.rosbag2 import Reader
 from rosbags.rosbag2.errors import ReaderError
-from test_validator_node import (Output, read_bag, read_report, record_through_a_restart,
-                                 start_sim)
+from test_validator_passive import record_through_a_restart
 
 from transelevator_ros.core.bagio import BagError, recover_bag
 from transelevator_ros.core.reference import load_reference, ReferenceDataError
+from validator_helpers import Output, read_bag, read_report, start_sim, Watcher
 
 CLOCKED_SIM = ('-p', 'publish_clock:=true', '-p', 'real_time_factor:=1.0',
                '-p', 'publish_rate:=100.0')
@@ -52,8 +51,7 @@ def test_a_restarted_simulator_whose_time_starts_again_is_reported(tmp_path):
     report = read_report(out)
     assert report['status'] == 'incomplete'
     reasons = ' '.join(r['reason'] for r in report['restarts'])
-    assert 'stamp went back' in reasons or 'sequence number fell' in reasons or \
-        'new DDS GID' in reasons
+    assert 'stamp went back' in reasons or 'new DDS GID' in reasons
     # everything received is in the (closed, readable) bag
     _, counts = read_bag(out / 'bag')
     for topic, entry in report['messages'].items():
@@ -61,6 +59,10 @@ def test_a_restarted_simulator_whose_time_starts_again_is_reported(tmp_path):
     assert counts['/joint_states'] >= 200
     # what was recorded before the restart is scored
     assert report['rmse_y'] is not None
+
+
+def mcap_bytes(bag):
+    return sum(p.stat().st_size for p in bag.glob('*.mcap')) if bag.is_dir() else 0
 
 
 def test_after_sigkill_rosbags_refuses_the_bag_and_recover_bag_rebuilds_it(tmp_path):
@@ -71,10 +73,14 @@ def test_after_sigkill_rosbags_refuses_the_bag_and_recover_bag_rebuilds_it(tmp_p
     output = Output(validator)
     try:
         output.wait_for('first message received')
-        recording_started = time.monotonic()
-        time.sleep(4.0)
-        validator.send_signal(signal.SIGKILL)
-        killed_after = time.monotonic() - recording_started
+        with ros_context() as context:
+            watcher = Watcher(context)
+            try:  # some complete 32 KiB chunks on disk before the kill
+                assert watcher.wait(lambda w: mcap_bytes(out / 'bag') > 4 * 32 * 1024)
+                validator.send_signal(signal.SIGKILL)
+                published = len(watcher.stamps)
+            finally:
+                watcher.close()
         assert output.stop(timeout=30) == -signal.SIGKILL
     finally:
         stop_process(sim)
@@ -90,10 +96,10 @@ def test_after_sigkill_rosbags_refuses_the_bag_and_recover_bag_rebuilds_it(tmp_p
     counts = recover_bag(bag, tmp_path / 'recovered')
     _, reread = read_bag(tmp_path / 'recovered')
     assert reread == counts
-    # at 100 Hz, everything but the last second (at most one chunk) before the kill
-    assert counts['/joint_states'] >= 100 * (killed_after - 1.5)
-    for topic in ('/x/pot_voltage', '/z/pot_voltage', '/y/pot_voltage'):
-        assert abs(counts[topic] - counts['/joint_states']) <= 2
+    # everything but the chunk being filled (at most about a second at 100 Hz)
+    assert counts['/pot_voltages'] >= published - 150 > 0
+    for topic in ('/joint_states', '/x/pot_voltage', '/z/pot_voltage', '/y/pot_voltage'):
+        assert abs(counts[topic] - counts['/pot_voltages']) <= 30
 
 
 def test_recover_bag_refuses_what_is_not_an_mcap_recording(tmp_path):

@@ -25,7 +25,7 @@ import pytest
 from transelevator_ros.core.metrics import (
     constant_signal, make_signal, NS_PER_S, overlap_window, rmse, shifted, ValidationError,
     Window)
-from transelevator_ros.core.recording import Recording, TickStamper, Trace
+from transelevator_ros.core.recording import Recording, TopicCounter, Trace
 from transelevator_ros.core.scoring import HeldChannel, StreamingScorer
 
 S = NS_PER_S
@@ -203,89 +203,95 @@ def test_a_trace_stays_bounded_and_keeps_the_first_and_latest_samples():
     assert np.all(np.diff(stamps) > 0) and np.array_equal(values[:, 0], stamps.astype(float))
 
 
-def test_pot_samples_take_the_stamp_of_their_tick_whichever_arrives_first():
-    stamper = TickStamper(channels=1)
-    out = []
-    for tick in range(1, 60):  # samples before their tick, then after it
-        if tick % 2:
-            out += stamper.on_sample(0, tick, float(tick))
-            out += stamper.on_tick(tick, 10 ** 6 * tick)
-        else:
-            out += stamper.on_tick(tick, 10 ** 6 * tick)
-            out += stamper.on_sample(0, tick, float(tick))
-    out += stamper.flush()
-    assert out == [(0, 10 ** 6 * t, float(t)) for t in range(1, 60)]
-    assert stamper.by_tick == [59] and stamper.unstamped == [0]
+def test_a_sampled_topic_counts_its_losses_from_the_stamp_grid():
+    counter = TopicCounter('/pots', 'Y', grid=True)
+    for tick in [k for k in range(1, 301) if k not in (50, 51, 52, 200)]:
+        counter.recorded(tick * 10 ** 7 + (tick % 3))   # stamps rounded to the nanosecond
+    assert counter.period == 10 ** 7
+    assert counter.lost() == 4 and counter.in_recording == 296
+    counter.recorded(300 * 10 ** 7 + 5 * 10 ** 6)       # a reset off the grid loses nothing
+    assert counter.lost() == 4
+    events = TopicCounter('/applied', 'U')
+    events.recorded(0)
+    events.recorded(10 ** 9)
+    assert events.lost() is None
 
 
-def test_a_sample_whose_tick_was_lost_is_counted_unstamped():
-    stamper = TickStamper(channels=1)
-    for tick in range(1, 60):
-        if tick != 30:
-            stamper.on_tick(tick, tick)
-    assert stamper.on_sample(0, 30, 1.0) == []
-    assert stamper.on_sample(0, 31, 2.0) == [(0, 31, 2.0)]
-    assert stamper.on_sample(0, 99, 3.0) == []  # waits for its tick
-    assert stamper.flush() == []
-    assert stamper.unstamped == [2] and stamper.by_tick == [1]
+TOPICS = {'applied': '/applied', 'pots': '/pots', 'joints': '/js',
+          'commands': ['/u1', '/u2', '/u3'], 'command_array': '/u', 'axis_pots':
+          ['/y1', '/y2', '/y3']}
 
 
-def feed_ticks(recording, ticks, offset):
-    """Joint states and pot voltages of ``ticks`` ticks, received ``offset(tick)`` ns late."""
+def feed_rig(recording, ticks, offset):
+    """Feed a rig without an applied record: commands, stamped outputs ``offset`` ns late."""
     for tick in range(1, ticks + 1):
         stamp = tick * 10 ** 7
         received = stamp + offset(tick)
-        recording.on_joint_states(received, tick, stamp, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3)
-        for k in range(3):
-            recording.on_pot_voltage(k, received + 1, tick, float(tick))
+        recording.take_state(stamp, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3)
+        recording.take_outputs(received + 1, stamp, [float(tick)] * 3)
+        recording.take_axis_output(0, received + 2, 0.0)
+        if tick == 1:
+            recording.take_command(None, received, (0.0, 0.0, 0.0))
 
 
-def paper_like_recording():
+def rig_recording():
     refs = {'u': [constant_signal(f'r{k}', 0.0, 0) for k in range(3)],
             'y': [constant_signal(f'q{k}', 0.0, 0) for k in range(3)]}
-    topics = {'u': ['/u1', '/u2', '/u3'], 'y': ['/y1', '/y2', '/y3'], 'joints': '/js'}
-    recording = Recording(refs, topics, use_sequence=True)
-    recording.start(0)
+    recording = Recording(refs, TOPICS)
+    recording.start('stamp', 0)
+    recording.start('receive', 0)
     return recording
 
 
 def test_a_validator_that_falls_behind_is_not_taken_for_a_clock_difference():
-    # on time for the first 20 ticks, then 0.6 s behind (a backlog under load): the ticks are
-    # kept (the least-delayed messages give the offset), scored exactly on their stamps
-    recording = paper_like_recording()
-    feed_ticks(recording, 260, lambda tick: 1000 if tick <= 20 else 6 * S // 10)
-    scores, end = recording.finish(None)
-    assert recording.use_ticks and recording.offset == 1000
+    # on time for the first 20 ticks, then 0.6 s behind (a backlog under load): the output
+    # stamps are kept (the least-delayed messages give the offset), scored exactly on them
+    recording = rig_recording()
+    feed_rig(recording, 260, lambda tick: 1000 if tick <= 20 else 6 * S // 10)
+    scores, end = recording.finish({'stamp': None, 'receive': None})
+    assert recording.chosen.name == 'mixed' and recording.offset == 1001
     assert end == 260 * 10 ** 7
-    expected = math.sqrt(sum(t * t * 10 ** 7 for t in range(1, 260)) / (259 * 10 ** 7))
-    assert scores.measures['y'].rmse == pytest.approx(math.sqrt(3) * expected, rel=1e-12)
+    expected = math.sqrt(sum(t * t * 10 ** 7 for t in range(1, 260)) / (259 * 10 ** 7 - 1000))
+    assert scores.measures['y'].rmse == pytest.approx(math.sqrt(3) * expected, rel=1e-6)
+    assert 'receive time' in recording.describe()
 
 
 def test_clocks_that_differ_give_receive_times():
     # a validator on another clock (wall time against simulated time, say)
-    recording = paper_like_recording()
-    feed_ticks(recording, 100, lambda tick: 60 * S)
-    scores, end = recording.finish(None)
-    assert not recording.use_ticks and recording.offset == 60 * S
-    assert end == 100 * 10 ** 7 + 60 * S + 1  # the last receive time
+    recording = rig_recording()
+    feed_rig(recording, 100, lambda tick: 60 * S)
+    scores, end = recording.finish({'stamp': None, 'receive': None})
+    assert recording.chosen.name == 'received' and recording.offset == 60 * S + 1
+    assert end == 100 * 10 ** 7 + 60 * S + 2  # the last receive time
+
+
+def test_with_an_applied_record_everything_is_scored_on_the_stamps():
+    recording = rig_recording()
+    feed_rig(recording, 50, lambda tick: 60 * S)   # whatever the clocks
+    recording.take_applied(0, (1.0, 2.0, 3.0))
+    scores, end = recording.finish({'stamp': 50 * 10 ** 7, 'receive': None})
+    assert recording.chosen.name == 'stamped' and end == 50 * 10 ** 7
+    assert scores.measures['u'].per_channel == pytest.approx((1.0, 2.0, 3.0))
+    assert 'applied record (/applied)' in recording.describe()
 
 
 def test_the_recording_keeps_flat_memory_however_long_it_runs():
     refs = {'u': [constant_signal(f'r{k}', 1.0, 0) for k in range(3)],
             'y': [constant_signal(f'q{k}', 1.0, 0) for k in range(3)]}
-    topics = {'u': ['/u1', '/u2', '/u3'], 'y': ['/y1', '/y2', '/y3'], 'joints': '/js'}
-    recording = Recording(refs, topics, use_sequence=True)
-    recording.start(0)
+    recording = Recording(refs, TOPICS)
+    recording.start('stamp', 0)
+    recording.start('receive', 0)
 
     def run(ticks, first):
         for tick in range(first, first + ticks):
             stamp = tick * 10 ** 6
-            recording.on_joint_states(stamp + 100, tick, stamp, (0.1, 0.2, 0.3),
-                                      (0.0, 0.0, 0.0), (1.0, 2.0, 3.0))
+            recording.take_state(stamp, (0.1, 0.2, 0.3), (0.0, 0.0, 0.0), (1.0, 2.0, 3.0))
+            recording.take_outputs(stamp + 200, stamp, (0.5, 0.5, 0.5))
             for k in range(3):
-                recording.on_pot_voltage(k, stamp + 200, tick, 0.5)
-                if tick % 2 == 0:
-                    recording.on_command(k, stamp + 300, tick // 2, 2.0)
+                recording.take_axis_output(k, stamp + 200, 0.5)
+            if tick % 2 == 0:
+                recording.take_applied(stamp, (2.0, 2.0, 2.0))
+                recording.take_command(None, stamp + 300, (2.0, 2.0, 2.0))
 
     tracemalloc.start()
     run(20_000, 1)  # the bounded buffers fill up
@@ -294,6 +300,7 @@ def test_the_recording_keeps_flat_memory_however_long_it_runs():
     grown = tracemalloc.get_traced_memory()[0] - before
     tracemalloc.stop()
     assert grown < 100_000, f'{grown} bytes more after 100k more ticks'
-    scores, end = recording.finish(None)
+    scores, end = recording.finish({'stamp': None, 'receive': None})
     assert end == 120_000 * 10 ** 6
     assert scores.measures['y'].rmse == pytest.approx(math.sqrt(3 * 0.25), rel=1e-12)
+    assert recording.counters['pots'].lost() == 0

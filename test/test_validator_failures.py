@@ -15,19 +15,20 @@
 """
 The validator node in this process when a write fails: never "ok" without its bag or figure.
 
-A probe node publishes what a simulator would (potentiometer voltages and joint_states, one
-tick at a time); the validator records passively; the failure is a monkeypatched writer.
+A probe node publishes what a simulator would (stamped potentiometer voltages, joint_states
+and the applied record, one tick at a time); the validator records passively; the failure is
+a monkeypatched writer.
 """
 
 import errno
 import json
 
+from geometry_msgs.msg import Vector3Stamped
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
 from ros_helpers import make_executor, ros_context, spin_until
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
 
 from transelevator_ros.core import bagio, figure
 from transelevator_ros.core.bagio import recover_bag
@@ -40,23 +41,33 @@ NAMESPACE = '/validator_failures'
 
 
 class Simulated:
-    """Publishes ticks: a stamped joint_states and three pot_voltage messages each."""
+    """Publishes ticks: stamped pot_voltages and joint_states, the applied record once."""
 
     def __init__(self, context):
         self.node = rclpy.create_node('fake_crane', namespace=NAMESPACE, context=context)
-        self.pots = [self.node.create_publisher(Float64, f'{a}/pot_voltage', record_qos())
-                     for a in 'xzy']
+        self.pots = self.node.create_publisher(Vector3Stamped, 'pot_voltages', record_qos())
+        self.applied = self.node.create_publisher(Vector3Stamped, 'applied_voltages',
+                                                  record_qos())
         self.joints = self.node.create_publisher(JointState, 'joint_states', record_qos())
+        self.publishers = [self.pots, self.applied, self.joints]
         self.tick = 0
 
     def publish(self):
         self.tick += 1
+        stamp = self.node.get_clock().now().to_msg()
+        if self.tick == 1:
+            applied = Vector3Stamped()
+            applied.header.stamp = stamp
+            applied.vector.x, applied.vector.z, applied.vector.y = 14.0, 10.0, 4.0
+            self.applied.publish(applied)
         message = JointState(name=['x_travel', 'z_lift', 'y_fork'],
                              position=[0.1, 0.2, 0.3], velocity=[0.0] * 3, effort=[0.0] * 3)
-        message.header.stamp = self.node.get_clock().now().to_msg()  # the validator's clock
+        message.header.stamp = stamp
         self.joints.publish(message)
-        for k, publisher in enumerate(self.pots):
-            publisher.publish(Float64(data=0.5 * (k + 1)))
+        pots = Vector3Stamped()
+        pots.header.stamp = stamp
+        pots.vector.x, pots.vector.z, pots.vector.y = 0.5, 1.0, 1.5
+        self.pots.publish(pots)
 
 
 def record(tmp_path, **overrides):
@@ -73,12 +84,11 @@ def record(tmp_path, **overrides):
             executor.add_node(node)
         joints = validator.rec.counters['joints']
         assert spin_until(executor, lambda: validator.recording and all(
-            p.get_subscription_count() > 0 for p in crane.pots + [crane.joints]), 30.0)
+            p.get_subscription_count() > 0 for p in crane.publishers), 30.0)
         while crane.tick < TICKS:
             crane.publish()
             spin_until(executor, lambda: joints.total >= crane.tick, 10.0)
-        assert spin_until(executor, lambda: all(
-            c.total == TICKS for c in validator.rec.counters['y']), 30.0)
+        assert spin_until(executor, lambda: validator.rec.counters['pots'].total == TICKS, 30.0)
         validator.stop_requested = True
         assert spin_until(executor, lambda: validator.finished, 30.0)
         status = validator.finish()
@@ -125,9 +135,9 @@ def test_a_figure_that_cannot_be_written_makes_the_run_incomplete(tmp_path, monk
 
 def test_with_bag_and_figure_written_the_same_recording_is_ok(tmp_path):
     status, report = record(tmp_path, max_rmse_y=0.0)
-    # passive and nobody commanded: e_u is missing, so the run is incomplete for that alone
-    assert report['missing'] == [f'no messages on {NAMESPACE}/{a}/voltage_cmd' for a in 'xzy']
-    assert status == 2 and report['figure'] == str(tmp_path / 'out' / 'report.png')
-    assert report['time_base'].startswith('simulator time')
-    assert report['messages'][NAMESPACE + '/y/pot_voltage']['stamped_by_tick'] == TICKS
+    assert report['missing'] == [] and report['status'] == 'ok'
+    assert status == 0 and report['figure'] == str(tmp_path / 'out' / 'report.png')
+    assert report['time_base'].startswith('stamps (simulated time)')
+    assert report['messages'][NAMESPACE + '/pot_voltages']['in_recording'] == TICKS
     assert report['final_values_y']['Y3']['recorded'] == pytest.approx(1.5)
+    assert report['rmse_u'] == pytest.approx(0.0, abs=1e-12)

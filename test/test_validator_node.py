@@ -13,45 +13,30 @@
 # limitations under the License.
 
 """
-validator_node against a live sim_node subprocess (real rclpy, real DDS, no launch).
+validator_node driving a live sim_node subprocess (real rclpy, real DDS, no launch).
 
-The simulator runs 5x faster than real time and publishes ``/clock``; the validator runs
-with ``use_sim_time``, so a 2 s experiment takes well under a second of wall time plus
-discovery.  Recorded signals are checked against the offline simulator
-(:func:`transelevator_ros.tools.simulate.run`) and the RMSE against the same eq. 52 computation on
-the offline output; the bag is read back with ``rosbags``.
+The simulator runs in lockstep (it advances only as far as the validator's stamped schedule
+allows) or paced; the recorded positions are checked against ``transelevator simulate`` on
+the same schedule and eq. 52 against the same computation on the offline outputs; the bag
+is read back with ``rosbags``.
 """
 
-import json
 import signal
-import threading
-import time
 
 import numpy as np
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from ros_helpers import node_process, ros_context, stop_process, write_float64_bag
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
 
 from transelevator_ros.core.metrics import make_signal, NS_PER_S, rmse, shifted, Window
-from transelevator_ros.core.model import TranselevatorModel
 from transelevator_ros.core.reference import load_reference
-from transelevator_ros.nodes.qos import record_qos
-from transelevator_ros.tools.simulate import constant_schedule, run
+from validator_helpers import (by_stamp, LOCKSTEP_SIM, Output, PACED_SIM, prbs_csv,
+                               read_bag, read_report, run_validator, simulate_csv, stamp_ns,
+                               start_sim, Watcher)
 
-# 2x real time: fast enough for short tests, slow enough that a validator on a loaded 2-core
-# machine keeps its /clock current (at 5x under full load its clock lagged 0.64 s)
-FAST_SIM = ('-p', 'publish_clock:=true', '-p', 'real_time_factor:=2.0',
-            '-p', 'publish_rate:=100.0')
-VALIDATOR_TIMEOUT = 120.0
-OUTPUT_TOPICS = ('/x/pot_voltage', '/z/pot_voltage', '/y/pot_voltage')
 COMMAND_TOPICS = ('/x/voltage_cmd', '/z/voltage_cmd', '/y/voltage_cmd')
-
-
-def start_sim(*params):
-    return node_process('sim_node', *(params or FAST_SIM))
+OUTPUT_TOPICS = ('/x/pot_voltage', '/z/pot_voltage', '/y/pot_voltage')
+STEP = 1_000_000
+"""ns per physics step (1 kHz)."""
 
 
 @pytest.fixture
@@ -61,371 +46,203 @@ def sim():
     stop_process(process)
 
 
-def run_validator(output_dir, *params, timeout=VALIDATOR_TIMEOUT):
-    """Run validator_node to its end; return (exit status, combined log)."""
-    args = ['-p', f'output_dir:={output_dir}']
-    for param in params:
-        args += ['-p', param]
-    process = node_process('validator_node', *args)
-    try:
-        out, err = process.communicate(timeout=timeout)
-    except Exception:
-        process.kill()
-        out, err = process.communicate()
-        raise
-    return process.returncode, out + err
+def positions(messages, report, topic='/joint_states'):
+    t0, end = report['window']['t0_ns'], report['window']['end_ns']
+    return by_stamp(messages, topic, t0, end, lambda m: list(m.position))
 
 
-def read_report(output_dir):
-    return json.loads((output_dir / 'report.json').read_text())
+def offline_scores(table, report, inputs):
+    """Eq. 52 of the offline run (outputs on the 10 ms grid, inputs per physics step)."""
+    t0, end = report['window']['t0_ns'], report['window']['end_ns']
+    paper = load_reference('paper')
+    stamps = t0 + np.round(table['t'] * 1e9).astype(np.int64)
+    outputs = [make_signal(f'Y{k}', stamps, table[f'Y{k}']) for k in (1, 2, 3)]
+    steps = t0 + np.round(inputs['t'] * 1e9).astype(np.int64)
+    applied = [make_signal(f'U{k}', steps, inputs[f'U{k}']) for k in (1, 2, 3)]
+    window = Window(t0, end)
+    return (rmse([shifted(s, t0) for s in paper.outputs], outputs, window),
+            rmse([shifted(s, t0) for s in paper.inputs], applied, window))
 
 
-def read_bag(path):
-    """Messages per topic from a bag: {topic: [(log time, message), ...]}, and the counts."""
-    from rosbags.rosbag2 import Reader
-    from rosbags.typesys import get_typestore, Stores
-    typestore = get_typestore(Stores.ROS2_JAZZY)
-    messages = {}
-    with Reader(path) as reader:
-        counts = {c.topic: c.msgcount for c in reader.connections}
-        for connection, stamp, raw in reader.messages():
-            messages.setdefault(connection.topic, []).append(
-                (stamp, typestore.deserialize_cdr(raw, connection.msgtype)))
-    return messages, counts
-
-
-def stamp_ns(message):
-    return message.header.stamp.sec * NS_PER_S + message.header.stamp.nanosec
-
-
-def offline(voltages, duration):
-    return run(TranselevatorModel(), constant_schedule(voltages), duration, 0.001)
-
-
-def joint_samples(messages, window):
-    """(stamps, positions (n, 3)) of joint_states inside the window."""
-    rows = [(stamp_ns(m), list(m.position)) for _, m in messages['/joint_states']
-            if window.start <= stamp_ns(m) <= window.end]
-    return np.array([r[0] for r in rows], dtype=np.int64), np.array([r[1] for r in rows])
-
-
-def test_drive_mode_records_what_the_offline_simulator_computes(sim, tmp_path):
-    out = tmp_path / 'paper'
-    code, log = run_validator(out, 'drive:=true', 'duration:=2.0', 'use_sim_time:=true',
+def test_a_prbs_drive_in_lockstep_records_what_simulate_computes(sim, tmp_path):
+    inputs = prbs_csv(tmp_path / 'prbs.csv', 2.0)
+    out = tmp_path / 'prbs'
+    code, log = run_validator(out, 'drive:=true', 'duration:=2.0', f'inputs:={inputs}',
                               'max_rmse_y:=100.0')
     assert code == 0, log
     report = read_report(out)
     assert report['status'] == 'ok', report['missing']
-    t0 = report['window']['t0_ns']
-    window = Window(report['window']['start_ns'], report['window']['end_ns'])
-    assert 1.9 <= window.duration <= 2.0
-    assert report['time_base'].startswith('simulator time')
-
+    assert report['drive']['protocol'] == 'lockstep' and report['time_base_kind'] == 'stamped'
+    assert report['window']['end_ns'] - report['window']['t0_ns'] == 2 * NS_PER_S
+    assert report['window']['t0_source'].startswith('stamp of the reset sample')
+    table = simulate_csv(inputs, 2.0, tmp_path / 'offline.csv')
+    every_step = simulate_csv(inputs, 2.0, tmp_path / 'steps.csv', rate=1000.0)
     messages, counts = read_bag(out / 'bag')
-    stamps, positions = joint_samples(messages, window)
-    assert len(stamps) >= 150
-    reference_run = offline((14.0, 10.0, 4.0), 2.5)
-    steps = np.round((stamps - t0) / 1e6).astype(int)
-    assert np.allclose((stamps - t0), steps * 1_000_000, atol=1000), 'stamps off the 1 ms grid'
-    # the recorded states are the offline simulator's, step for step
-    np.testing.assert_allclose(positions, reference_run.states[steps][:, [0, 3, 6]],
-                               rtol=1e-9, atol=1e-9)
-
-    # the same eq. 52 on the offline output sampled at the simulator's publish ticks
-    paper = load_reference('paper')
-    model_outputs = reference_run.outputs[steps]
-    offline_y = [make_signal(f'Y{k + 1}', stamps, model_outputs[:, k]) for k in range(3)]
-    expected = rmse([shifted(s, t0) for s in paper.outputs], offline_y, window)
-    assert report['rmse_y'] == pytest.approx(expected.rmse, rel=1e-6)
-    assert list(report['rmse_y_per_channel'].values()) == pytest.approx(
-        expected.per_channel, rel=1e-6, abs=1e-9)
-    assert list(report['final_errors_y'].values()) == pytest.approx(
-        expected.final_errors, abs=1e-9)
-    # the validator published the paper's inputs, so e_u is zero
-    assert report['rmse_u'] == pytest.approx(0.0, abs=1e-12)
-    for topic, value in zip(COMMAND_TOPICS, (14.0, 10.0, 4.0)):
-        values = [m.data for _, m in messages[topic]]
-        assert values[0] == value and values[-1] == 0.0  # the profile, then the stop
-        assert set(values) == {value, 0.0}
-    # the bag holds what the report counted, and nothing was lost
-    for topic in OUTPUT_TOPICS + ('/joint_states',):
+    recorded = positions(messages, report)
+    assert sorted(recorded) == list(range(201)), 'every sample of the grid, from the reset on'
+    expected = np.column_stack([table['X1'], table['X4'], table['X7']])
+    np.testing.assert_allclose(np.array([recorded[k] for k in range(201)]), expected,
+                               rtol=0, atol=1e-9)
+    e_y, e_u = offline_scores(table, report, every_step)
+    assert report['rmse_y'] == pytest.approx(e_y.rmse, rel=1e-9)
+    assert list(report['rmse_y_per_channel'].values()) == pytest.approx(e_y.per_channel,
+                                                                        rel=1e-9)
+    assert report['rmse_u'] == pytest.approx(e_u.rmse, rel=1e-9)  # the clamped schedule
+    # the bag: the stamped schedule as sent, the applied record, nothing lost
+    sent = [(stamp_ns(m), m.vector.x) for _, m in messages['/voltage_cmd_stamped']]
+    assert sent[0] == (report['window']['t0_ns'], table['U1'][0])
+    assert sent[-1][0] == report['window']['end_ns'] and sent[-1][1] == 0.0
+    for topic in ('/pot_voltages', '/joint_states', '/applied_voltages'):
         assert counts[topic] == report['messages'][topic]['received'] > 0
-        assert report['messages'][topic]['lost'] == 0
+    assert report['messages']['/pot_voltages']['lost'] == 0
     assert report['paper']['table2'] == {'rmse_u': 0.6553, 'rmse_y': 0.008, 'where': 'Table 2'}
-    assert report['parameters']['drive'] is True and report['reference']['source'] == 'paper'
-    assert (out / 'report.png').stat().st_size > 10_000
-    assert 'RMSE e_y (eq. 52)' in log and '0.0080' in log
+
+
+def test_a_paced_drive_is_recorded_as_applied(tmp_path):
+    process = start_sim(*PACED_SIM)
+    try:
+        inputs = prbs_csv(tmp_path / 'prbs.csv', 1.0, seed=5, longest_ms=100)
+        out = tmp_path / 'paced'
+        code, log = run_validator(out, 'drive:=true', 'duration:=1.0', f'inputs:={inputs}',
+                                  'write_figure:=false')
+    finally:
+        stop_process(process)
+    assert code == 0, log
+    report = read_report(out)
+    assert report['drive']['protocol'] == 'paced'
+    messages, _ = read_bag(out / 'bag')
+    t0 = report['window']['t0_ns']
+    # what was applied, from the applied record (late commands included, as applied)
+    applied = {stamp_ns(m): (m.vector.x, m.vector.z, m.vector.y)  # the last of a step wins
+               for _, m in messages['/applied_voltages'] if t0 <= stamp_ns(m) < t0 + NS_PER_S}
+    rows = ['t,U1,U2,U3'] + [f'{(s - t0) / 1e9!r},{u[0]!r},{u[1]!r},{u[2]!r}'
+                             for s, u in sorted(applied.items())]
+    (tmp_path / 'applied.csv').write_text('\n'.join(rows) + '\n')
+    table = simulate_csv(tmp_path / 'applied.csv', 1.0, tmp_path / 'offline.csv')
+    recorded = positions(messages, report)
+    assert sorted(recorded) == list(range(101))
+    np.testing.assert_allclose(np.array([recorded[k] for k in range(101)]),
+                               np.column_stack([table['X1'], table['X4'], table['X7']]),
+                               rtol=0, atol=1e-9)
 
 
 def test_a_namespaced_crane_is_driven_with_the_events_executor(tmp_path):
     namespace = ('-r', '__ns:=/aisle3')
-    process = start_sim(*FAST_SIM, *namespace)
+    process = start_sim(*LOCKSTEP_SIM, *namespace)
     try:
-        out = tmp_path / 'aisle3'
-        validator = node_process('validator_node', *namespace, '-p', f'output_dir:={out}',
-                                 '-p', 'drive:=true', '-p', 'duration:=1.5', '-p',
-                                 'use_sim_time:=true', '-p', 'executor:=events', '-p',
-                                 'write_figure:=false')
-        out_text, err_text = validator.communicate(timeout=VALIDATOR_TIMEOUT)
+        code, log = run_validator(tmp_path / 'aisle3', 'drive:=true', 'duration:=1.5',
+                                  'executor:=events', 'write_figure:=false',
+                                  ros_args=namespace)
     finally:
         stop_process(process)
-    assert validator.returncode == 0, out_text + err_text
-    report = read_report(out)
-    assert set(report['messages']) == {'/aisle3' + t for t in COMMAND_TOPICS + OUTPUT_TOPICS
-                                       + ('/joint_states',)}
-    assert report['time_base'] == 'receive time on the validator clock'
-    messages, _ = read_bag(out / 'bag')
-    t0 = report['window']['t0_ns']
-    window = Window(report['window']['start_ns'], report['window']['end_ns'])
-    stamps = np.array([stamp_ns(m) for _, m in messages['/aisle3/joint_states']
-                       if window.start <= stamp_ns(m) <= window.end], dtype=np.int64)
-    steps = np.round((stamps - t0) / 1e6).astype(int)
-    outputs = offline((14.0, 10.0, 4.0), 2.0).outputs[steps]
-    expected = rmse([shifted(s, t0) for s in load_reference('paper').outputs],
-                    [make_signal(f'Y{k + 1}', stamps, outputs[:, k]) for k in range(3)],
-                    window)
-    # receive times on the /clock-driven clock: within a publish period of the ticks
-    assert report['rmse_y'] == pytest.approx(expected.rmse, rel=0.02)
+    assert code == 0, log
+    report = read_report(tmp_path / 'aisle3')
+    assert '/aisle3/pot_voltages' in report['messages']
+    assert all(topic.startswith('/aisle3/') for topic in report['messages'])
+    table = simulate_csv_constant(tmp_path, (14.0, 10.0, 4.0), 1.5)
+    messages, _ = read_bag(tmp_path / 'aisle3' / 'bag')
+    recorded = positions(messages, report, '/aisle3/joint_states')
+    np.testing.assert_allclose(np.array([recorded[k] for k in range(151)]),
+                               np.column_stack([table['X1'], table['X4'], table['X7']]),
+                               rtol=0, atol=1e-9)
+
+
+def simulate_csv_constant(tmp_path, voltages, duration):
+    inputs = tmp_path / 'constant.csv'
+    inputs.write_text('t,U1,U2,U3\n0,' + ','.join(repr(v) for v in voltages) + '\n')
+    return simulate_csv(inputs, duration, tmp_path / 'constant_out.csv')
 
 
 def test_the_threshold_on_e_y_sets_exit_status_one(sim, tmp_path):
     code, log = run_validator(tmp_path / 'strict', 'drive:=true', 'duration:=1.0',
-                              'use_sim_time:=true', 'max_rmse_y:=0.01', 'write_figure:=false')
+                              'max_rmse_y:=0.01', 'write_figure:=false')
     assert code == 1, log
     report = read_report(tmp_path / 'strict')
     assert report['status'] == 'threshold_failed' and report['rmse_y'] > 0.01
 
 
-def hold_and_offset_bound(result, duration, every=0.01, offset=0.01):
-    """
-    Eq. 52 of the model's outputs held over ``every`` against themselves shifted in time.
-
-    The largest e_y over shifts up to ``offset`` s: what a rig sampled every ``every`` s
-    scores against a run whose commands act up to ``offset`` s early or late.
-    """
-    n = int(round(duration / 0.001)) + 1
-    outputs = result.outputs[:n]
-    stride = int(round(every / 0.001))
-    stamps = np.arange(n, dtype=np.int64) * 1_000_000
-    held = [make_signal('rig', stamps[::stride], outputs[::stride, k]) for k in range(3)]
-    worst = 0.0
-    steps = int(round(offset / 0.001))
-    for shift in range(-steps, steps + 1):
-        rows = np.clip(np.arange(n) - shift, 0, n - 1)
-        moved = [make_signal('model', stamps, outputs[rows, k]) for k in range(3)]
-        worst = max(worst, rmse(held, moved, Window(0, int(stamps[-1]))).rmse)
-    return worst
+def rig_reference(tmp_path, voltages, duration):
+    """Write the model's outputs every 10 ms as a rig's CSV recording of the same inputs."""
+    table = simulate_csv_constant(tmp_path, voltages, duration)
+    rows = ['t,U1,U2,U3,Y1,Y2,Y3'] + [','.join(repr(float(v)) for v in (
+        row['t'], *voltages, row['Y1'], row['Y2'], row['Y3'])) for row in table]
+    (tmp_path / 'rig.csv').write_text('\n'.join(rows) + '\n')
+    return table
 
 
-def csv_reference(path, voltages, duration, every=0.01):
-    result = offline(voltages, duration)
-    stride = int(round(every / 0.001))
-    rows = ['t,U1,U2,U3,Y1,Y2,Y3']
-    for k in range(0, result.times.shape[0], stride):
-        rows.append(','.join(repr(float(v)) for v in (
-            result.times[k], *voltages, *result.outputs[k])))
-    path.write_text('\n'.join(rows) + '\n')
-    return result
-
-
-def test_a_csv_reference_drives_its_profile_and_scores_near_zero(sim, tmp_path):
-    voltages = (12.0, 10.0, 3.0)
-    result = csv_reference(tmp_path / 'rig.csv', voltages, 1.5)
+def test_a_csv_reference_of_the_same_machine_scores_zero(sim, tmp_path):
+    rig_reference(tmp_path, (12.0, 10.0, 3.0), 1.5)
     out = tmp_path / 'csv'
     code, log = run_validator(out, f'reference:={tmp_path / "rig.csv"}', 'drive:=true',
-                              'duration:=1.5', 'use_sim_time:=true', 'write_figure:=false')
+                              'duration:=1.5', 'write_figure:=false')
     assert code == 0, log
     report = read_report(out)
     assert report['reference']['kind'] == 'csv'
+    # the rig's samples are the simulator's, on the same grid from the reset on
+    assert report['rmse_y'] == pytest.approx(0.0, abs=1e-12)
     assert report['rmse_u'] == pytest.approx(0.0, abs=1e-12)
-    # the rig's outputs are the model's, held over a 10 ms grid: e_y is bounded by that hold
-    # plus one 10 ms sample of timing offset (the lift reaches its stop within 0.1 s)
-    bound = hold_and_offset_bound(result, 1.5)
-    assert 0.0 < report['rmse_y'] < bound < 0.1
-    messages, _ = read_bag(out / 'bag')
-    assert messages['/y/voltage_cmd'][0][1].data == 3.0
 
 
 def test_a_bag_reference_from_a_rig_is_scored(sim, tmp_path):
     voltages = (14.0, 10.0, 4.0)
-    result = offline(voltages, 1.5)
-    series = {}
-    for topic, value in zip(COMMAND_TOPICS, voltages):
-        series[topic] = [(0, value)]
+    table = simulate_csv_constant(tmp_path, voltages, 1.5)
+    series = {topic: [(0, value)] for topic, value in zip(COMMAND_TOPICS, voltages)}
     for k, topic in enumerate(OUTPUT_TOPICS):
-        series[topic] = [(int(j * 1_000_000), result.outputs[j, k])
-                         for j in range(0, result.times.shape[0], 10)]
+        series[topic] = [(int(round(row['t'] * 1e9)), row[f'Y{k + 1}']) for row in table]
     write_float64_bag(tmp_path / 'rig', series)
     out = tmp_path / 'bagref'
     code, log = run_validator(out, f'reference:={tmp_path / "rig"}', 'drive:=true',
-                              'duration:=1.5', 'use_sim_time:=true', 'write_figure:=false')
+                              'duration:=1.5', 'write_figure:=false')
     assert code == 0, log
     report = read_report(out)
     assert report['reference']['kind'] == 'bag'
-    assert report['rmse_y'] < hold_and_offset_bound(result, 1.5) < 0.1
+    assert report['rmse_y'] == pytest.approx(0.0, abs=1e-12)
     assert report['rmse_u'] == pytest.approx(0.0, abs=1e-12)
 
 
-class Counter:
-    """Counts what the simulator publishes: the highest publication sequence number seen."""
-
-    def __init__(self, context):
-        self.node = rclpy.create_node('publication_counter', context=context)
-        self.highest = dict.fromkeys(OUTPUT_TOPICS + ('/joint_states',), 0)
-        for topic in self.highest:
-            kind = JointState if topic == '/joint_states' else Float64
-            self.node.create_subscription(kind, topic, self._callback(topic), record_qos(),
-                                          raw=True)
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.node)
-        self.last_message = time.monotonic()
-        self.running = True
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _callback(self, topic):
-        def count(raw, info):
-            self.highest[topic] = max(self.highest[topic], info['publication_sequence_number'])
-            self.last_message = time.monotonic()
-        return count
-
-    def _spin(self):
-        while self.running:
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def wait_quiet(self, seconds=1.0, timeout=20.0):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if time.monotonic() - self.last_message > seconds:
-                return True
-            time.sleep(0.05)
-        return False
-
-    def close(self):
-        self.running = False
-        self.thread.join(timeout=5)
-        self.executor.shutdown()
-        self.node.destroy_node()
-
-
-class Output:
-    """Collects a child's stdout and stderr lines in background threads."""
-
-    def __init__(self, process):
-        self.process = process
-        self.lines = []
-        self.threads = [threading.Thread(target=self._read, args=(stream,), daemon=True)
-                        for stream in (process.stdout, process.stderr) if stream is not None]
-        for thread in self.threads:
-            thread.start()
-
-    def _read(self, stream):
-        for line in iter(stream.readline, ''):
-            self.lines.append(line)
-
-    def text(self):
-        return ''.join(self.lines)
-
-    def wait_for(self, text, timeout=60.0):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if any(text in line for line in list(self.lines)):
-                return
-            if self.process.poll() is not None:
-                break
-            time.sleep(0.05)
-        raise AssertionError(f'{text!r} not seen in: {self.text()}')
-
-    def wait(self, timeout=60.0):
-        """Wait for the process to end by itself; return the exit status."""
-        self.process.wait(timeout=timeout)
-        for thread in self.threads:
-            thread.join(timeout=5)
-        return self.process.returncode
-
-    def stop(self, sig=signal.SIGINT, timeout=60.0):
-        """Send ``sig`` (unless it ended), wait; return the exit status."""
-        if self.process.poll() is None:
-            self.process.send_signal(sig)
-        try:
-            self.process.wait(timeout=timeout)
-        except Exception:
-            self.process.kill()
-            self.process.wait()
-            raise
-        for thread in self.threads:
-            thread.join(timeout=5)
-        return self.process.returncode
-
-
-def test_the_bag_holds_every_message_the_simulator_published_and_survives_sigint(tmp_path):
-    out = tmp_path / 'passive'
-    validator = node_process('validator_node', '-p', f'output_dir:={out}', '-p',
-                             'duration:=300.0', '-p', 'startup_timeout:=60.0')
-    output = Output(validator)
-    with ros_context() as context:
-        counter = Counter(context)
-        try:
-            output.wait_for('passive mode')  # its subscriptions exist
-            deadline = time.monotonic() + 60.0  # both recorders in the graph before the sim
-            while counter.node.count_subscribers('/joint_states') < 2 and \
-                    time.monotonic() < deadline:
-                time.sleep(0.05)
-            simulator = start_sim('-p', 'publish_rate:=200.0')
-            deadline = time.monotonic() + 120.0  # some hundreds of ticks, whatever the load
-            while min(counter.highest.values()) <= 600 and time.monotonic() < deadline:
-                time.sleep(0.05)
-            code, _, _ = stop_process(simulator)
-            assert code == 0
-            assert counter.wait_quiet()
-        finally:
-            counter.close()
-        published = dict(counter.highest)
-    assert validator.poll() is None, 'the validator ended before SIGINT'
-    code = output.stop(signal.SIGINT)
-    assert code == 2, output.text()  # passive, nobody commanded: e_u is missing
-    report = read_report(out)
-    assert report['interrupted'] is True
-    assert 'no messages on /x/voltage_cmd' in report['missing']
-    messages, counts = read_bag(out / 'bag')
-    for topic, highest in published.items():
-        entry = report['messages'][topic]
-        assert highest > 500
-        assert entry['last_sequence'] == highest, topic  # it got the simulator's last one
-        assert counts[topic] == entry['received'] == highest - entry['first_sequence'] + 1
-        assert entry['lost'] == 0
-    assert report['rmse_y'] is not None  # what was recorded is still scored
-
-
-def test_sigterm_while_driving_closes_the_bag_and_reports_what_was_recorded(sim, tmp_path):
+def test_sigterm_while_driving_stops_the_crane_and_reports_what_was_recorded(tmp_path):
+    process = start_sim(*PACED_SIM)
     out = tmp_path / 'term'
     validator = node_process('validator_node', '-p', f'output_dir:={out}', '-p', 'drive:=true',
-                             '-p', 'duration:=600.0', '-p', 'use_sim_time:=true',
-                             '-p', 'write_figure:=false')
+                             '-p', 'duration:=600.0', '-p', 'write_figure:=false')
     output = Output(validator)
-    output.wait_for('driving: publishing')
-    time.sleep(1.0)
-    code = output.stop(signal.SIGTERM)
+    try:
+        with ros_context() as context:
+            watcher = Watcher(context)
+            try:
+                output.wait_for('driving from the reset')
+                assert watcher.wait(lambda w: len(w.applied) >= 1 and len(w.stamps) > 0)
+                start = watcher.stamps[-1]
+                assert watcher.wait(lambda w: w.stamps[-1] >= start + NS_PER_S // 2)
+                code = output.stop(signal.SIGTERM)
+                # the crane comes to 0 V within the commands already sent (a window)
+                assert watcher.wait(lambda w: w.applied[-1][1] == (0.0, 0.0, 0.0))
+            finally:
+                watcher.close()
+    finally:
+        stop_process(process)
     assert code == 0, output.text()
     report = read_report(out)
     assert report['interrupted'] is True and report['status'] == 'ok'
-    assert 0.5 < report['window']['duration_s'] < 600.0
+    assert 0.4 < report['window']['duration_s'] < 600.0
     messages, counts = read_bag(out / 'bag')
     assert counts['/joint_states'] == report['messages']['/joint_states']['received'] > 0
-    assert [m.data for _, m in messages['/x/voltage_cmd']][-1] == 0.0
+    assert messages['/voltage_cmd_stamped'][-1][1].vector.x == 0.0
 
 
 @pytest.mark.parametrize('params, match', [
     (('reference:=/nonexistent/rig.csv',), 'reference: /nonexistent/rig.csv: cannot read'),
+    (('drive:=true', 'inputs:=/nonexistent/prbs.csv'), 'inputs: /nonexistent/prbs.csv'),
     (('duration:=-1.0',), 'parameter duration must be a finite number >= 0'),
     (('executor:=fast',), 'parameter executor must be one of'),
     (('drive:=true', 'duration:=0.0'), 'parameter duration must be > 0 s in drive mode'),
     (('duration:=fast',), 'parameter duration must be a finite number >= 0'),
+    (('schedule_window:=0.0',), 'parameter schedule_window must be > 0 s'),
     (("command_topics:=['a', 'b']",), 'parameter command_topics must list 3 topic names'),
     (("output_topics:=['x/pot_voltage', 'z//pot', 'y/pot_voltage']",),
      'topic or service names:'),
-], ids=['missing-reference', 'negative-duration', 'unknown-executor', 'drive-forever',
-        'text-duration', 'two-topics', 'invalid-topic'])
+], ids=['missing-reference', 'missing-inputs', 'negative-duration', 'unknown-executor',
+        'drive-forever', 'text-duration', 'no-window', 'two-topics', 'invalid-topic'])
 def test_bad_parameters_give_one_line_and_status_two_without_a_bag(tmp_path, params, match):
     out = tmp_path / 'bad'
     code, log = run_validator(out, *params, timeout=60)
@@ -472,45 +289,6 @@ def test_drive_mode_without_a_simulator_says_it_was_not_found(tmp_path):
                               timeout=60)
     assert code == 2 and 'simulator not found: no service /reset' in log
     assert 'Traceback' not in log
-
-
-def record_through_a_restart(out, sim_args, validator_args=(), before_restart=1.0):
-    """
-    Record passively, stop the simulator and start a new one; return (exit code, log text).
-
-    The validator must notice the restart and end by itself.
-    """
-    first = start_sim(*sim_args)
-    validator = node_process('validator_node', '-p', f'output_dir:={out}', '-p',
-                             'duration:=300.0', '-p', 'startup_timeout:=60.0',
-                             '-p', 'write_figure:=false', *validator_args)
-    output = Output(validator)
-    second = None
-    try:
-        output.wait_for('first message received')
-        time.sleep(before_restart)
-        assert stop_process(first)[0] == 0
-        second = start_sim(*sim_args)
-        output.wait_for('simulator restart detected')
-        code = output.wait(timeout=60)
-    finally:
-        for process in (first, second):
-            if process is not None:
-                stop_process(process)
-        if validator.poll() is None:
-            validator.kill()
-    return code, output.text()
-
-
-def test_a_simulator_restart_while_recording_is_detected_and_reported(tmp_path):
-    out = tmp_path / 'restart'
-    code, text = record_through_a_restart(out, ('-p', 'publish_rate:=100.0'))
-    assert code == 2, text
-    report = read_report(out)
-    assert report['restarts'], report
-    assert report['status'] == 'incomplete'
-    _, counts = read_bag(out / 'bag')
-    assert counts['/joint_states'] > 0
 
 
 def snapshot(directory):

@@ -27,7 +27,9 @@ import numpy as np
 from rosbags.typesys import get_typestore, Stores
 
 FLOAT64 = 'std_msgs/msg/Float64'
+FLOAT64_ARRAY = 'std_msgs/msg/Float64MultiArray'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
+VECTOR3_STAMPED = 'geometry_msgs/msg/Vector3Stamped'
 NS_PER_S = 1_000_000_000
 
 
@@ -40,6 +42,22 @@ class Decoder:
     def float64(self, raw) -> float:
         """Return the ``data`` of a std_msgs/msg/Float64."""
         return float(self._deserialize(raw, FLOAT64).data)
+
+    def float64_array(self, raw) -> Tuple[float, ...]:
+        """Return the ``data`` of a std_msgs/msg/Float64MultiArray."""
+        return tuple(float(v) for v in self._deserialize(raw, FLOAT64_ARRAY).data)
+
+    def axis_vector(self, raw) -> Tuple[int, Tuple[float, float, float]]:
+        """
+        Return (stamp in ns, (x, z, y)) of a geometry_msgs/msg/Vector3Stamped.
+
+        The crane's axes in state order: x = travel (U1/Y1), z = lift (U2/Y2), y = fork
+        (U3/Y3), as ``pot_voltages`` and ``applied_voltages`` map them.
+        """
+        message = self._deserialize(raw, VECTOR3_STAMPED)
+        stamp = message.header.stamp.sec * NS_PER_S + message.header.stamp.nanosec
+        vector = message.vector
+        return stamp, (float(vector.x), float(vector.z), float(vector.y))
 
     def joint_state(self, raw) -> Tuple[int, np.ndarray, np.ndarray, np.ndarray]:
         """Return (stamp in ns, position, velocity, effort) of a sensor_msgs/msg/JointState."""

@@ -26,7 +26,7 @@ import json
 from typing import Dict, List, Optional
 
 from . import paper
-from .recording import CLOCK_MISMATCH_NS, Recording
+from .recording import CLOCK_MISMATCH_NS, CLOCK_OF, Recording
 from .reference import Reference
 
 EXIT_OK, EXIT_THRESHOLD, EXIT_INCOMPLETE = 0, 1, 2
@@ -41,11 +41,17 @@ class RunFacts:
     t0: Optional[int] = None
     t0_source: str = 'first message received'
     t_end: Optional[int] = None
+    """End of the recording on the stamps (simulated time), when known."""
+    t_end_receive: Optional[int] = None
+    """End of the recording on the validator's clock, when known."""
     interrupted: bool = False
     restarts: List[Dict] = field(default_factory=list)
     missing: List[str] = field(default_factory=list)
+    warnings: List[str] = field(default_factory=list)
     bag: Optional[str] = None
     bag_error: Optional[str] = None
+    drive: Optional[Dict] = None
+    """Drive mode: protocol, window, schedule, commands sent."""
 
 
 def base_report(cfg: Dict, reference: Reference, recording: Recording, run: RunFacts) -> Dict:
@@ -65,11 +71,12 @@ def base_report(cfg: Dict, reference: Reference, recording: Recording, run: RunF
         'parameters': {k: (list(v) if isinstance(v, (list, tuple)) else v)
                        for k, v in cfg.items()},
         'mode': run.mode,
+        'drive': run.drive,
         'messages': {c.topic: c.report() for c in recording.all_counters()},
         'interrupted': run.interrupted,
         'restarts': run.restarts,
         'missing': run.missing,
-        'warnings': [],
+        'warnings': list(run.warnings),
         'bag': run.bag,
         'bag_error': run.bag_error,
         'window': None,
@@ -77,32 +84,30 @@ def base_report(cfg: Dict, reference: Reference, recording: Recording, run: RunF
 
 
 def _time_base(report: Dict, recording: Recording) -> None:
+    report['time_base'] = recording.describe()
+    report['time_base_kind'] = recording.chosen.name
     if recording.offset is not None:
         report['clock_offset_ns'] = recording.offset
-        if abs(recording.offset) > CLOCK_MISMATCH_NS:
+        if abs(recording.offset) > CLOCK_MISMATCH_NS and recording.chosen.name == 'received':
             report['warnings'].append(
-                f'joint_states stamps differ from the validator clock by '
-                f'{recording.offset / 1e9:.3f} s (run the validator with use_sim_time when the '
-                'simulator publishes /clock): receive times used for all signals, states not '
-                'plotted')
-    if recording.use_ticks:
-        report['time_base'] = ('simulator time: joint_states stamps; pot_voltage samples get '
-                               'the stamp of the joint_states message with the same '
-                               'publication sequence number; commands: receive time on the '
-                               'validator clock')
-        for counter in recording.counters['y']:
-            report['messages'][counter.topic]['stamped_by_tick'] = counter.stamped_by_tick
-            report['messages'][counter.topic]['unstamped'] = counter.unstamped
-    else:
-        report['time_base'] = 'receive time on the validator clock'
+                f'{recording.topics["pots"]} stamps differ from the validator clock by '
+                f'{recording.offset / 1e9:.3f} s (commands and outputs on different clocks): '
+                'receive times used for all signals, states not plotted')
+    if recording.chosen.name != 'stamped':
+        report['warnings'].append(
+            f'no applied record ({recording.topics["applied"]}) was received: '
+            f'{recording.describe()}; e_u and e_y then include the transport latency of the '
+            'commands')
 
 
 def _scores(report: Dict, recording: Recording, scores, end: int, run: RunFacts) -> None:
+    base = recording.chosen
     for key in ('u', 'y'):
-        for counter in recording.counters[key]:
-            if counter.last_stamp is not None and end - counter.last_stamp > 10 ** 9:
+        for k, last in enumerate(base.last[key]):
+            if last is not None and end - last > 10 ** 9 and (
+                    key == 'y' or base.name != 'stamped'):
                 report['warnings'].append(
-                    f'{counter.topic}: last sample {(end - counter.last_stamp) / 1e9:.3f} s '
+                    f'{base.topics[key][k]}: last sample {(end - last) / 1e9:.3f} s '
                     'before the end of the recording, held to the end')
     run.missing.extend(scores.problems)
     if scores.window is None:
@@ -124,17 +129,23 @@ def _scores(report: Dict, recording: Recording, scores, end: int, run: RunFacts)
 def analyse(cfg: Dict, reference: Reference, recording: Recording, run: RunFacts):
     """Score the recording; return (report, scores or None)."""
     report = base_report(cfg, reference, recording, run)
-    if run.t0 is None:
+    if all(origin is None for origin in recording.origins.values()):
         if not run.missing:
             run.missing.append('recording never started')
         return report, None
-    scores, end = recording.finish(run.t_end)
+    scores, end = recording.finish({'stamp': run.t_end, 'receive': run.t_end_receive})
+    clock = CLOCK_OF[recording.chosen.name]
+    if clock == 'receive' or run.t0 is None:
+        run.t0 = recording.origins[clock]
+        run.t0_source = ('receive time of the first message (validator clock)'
+                         if clock == 'receive' else run.t0_source)
     report['messages'] = {c.topic: c.report() for c in recording.all_counters()}
     _time_base(report, recording)
+    base = recording.chosen
     for key in ('u', 'y'):
-        for counter in recording.counters[key]:
-            if counter.last_stamp is None:
-                run.missing.append(f'no messages on {counter.topic}')
+        for k, last in enumerate(base.last[key]):
+            if last is None:
+                run.missing.append(f'no messages on {base.topics[key][k]}')
     if scores is None:
         run.missing.append('no output messages: nothing to score')
         return report, None
@@ -142,15 +153,9 @@ def analyse(cfg: Dict, reference: Reference, recording: Recording, run: RunFacts
     lost = {t: m['lost'] for t, m in report['messages'].items() if m['lost']}
     if lost:
         report['warnings'].append(
-            f'messages lost (gaps in publication sequence numbers): {lost}; the recorder '
-            'fell behind, the lost samples are bridged by the zero-order hold (at publish '
-            'rates above ~500 Hz use executor:=events)')
-    unstamped = {t: m['unstamped'] for t, m in report['messages'].items()
-                 if m.get('unstamped')}
-    if unstamped:
-        report['warnings'].append(
-            f'samples without their joint_states tick, left out (bridged by the hold): '
-            f'{unstamped}')
+            f'samples lost (gaps in the stamp grid): {lost}; the recorder fell behind a '
+            'simulator that does not wait for it (drive it in lockstep, or lower '
+            'publish_rate); the zero-order hold bridges the gaps')
     return report, scores
 
 

@@ -27,32 +27,61 @@ from .reference import DEFAULT_INPUT_TOPICS, DEFAULT_OUTPUT_TOPICS
 EXECUTORS = ('single', 'events')
 
 PARAMETERS = {
-    'reference': ('paper', "'paper', a CSV file t,U1,U2,U3,Y1,Y2,Y3 or a rosbag2 bag"),
+    'reference': ('paper', "reference data: 'paper' (its printed constants), a CSV file "
+                  't,U1,U2,U3,Y1,Y2,Y3 or a rosbag2 bag'),
     'reference_input_topics': (list(DEFAULT_INPUT_TOPICS),
-                               'input (U1..U3) topics in a reference bag'),
+                               'input (U1..U3) std_msgs/Float64 topics in a reference bag'),
     'reference_output_topics': (list(DEFAULT_OUTPUT_TOPICS),
-                                'output (Y1..Y3) topics in a reference bag'),
-    'drive': (False, 'reset the simulator and publish the reference inputs'),
-    'duration': (10.0, 's of recording (ROS clock); 0 = until stopped (passive only)'),
-    'output_dir': ('', 'directory for report.json, report.png and bag/ (empty: '
-                   './validation_<UTC time>)'),
+                                'output (Y1..Y3) std_msgs/Float64 topics in a reference bag'),
+    'drive': (False, 'drive mode: stop and reset the simulator, apply the input schedule at '
+              'its simulated times, record and score; false: record passively'),
+    'inputs': ('', 'drive mode: the input schedule, a CSV t,U1,U2,U3 (t in s from the reset, '
+               "V; each row holds until the next); '' = the reference's inputs"),
+    'duration': (10.0, 's of simulated time recorded (by the stamps; by the validator clock '
+                 'when only unstamped topics arrive); 0 = until stopped (passive only)'),
+    'output_dir': ('', 'directory for report.json, report.png and bag/, which must hold no '
+                   "earlier results ('' = ./validation_<UTC time>)"),
     'max_rmse_y': (0.0, 'V: exit status 1 when rmse_y exceeds it (0 = no threshold)'),
-    'command_topics': (list(DEFAULT_INPUT_TOPICS), 'command topics U1..U3 (Float64, V)'),
-    'output_topics': (list(DEFAULT_OUTPUT_TOPICS), 'potentiometer topics Y1..Y3 (Float64, V)'),
-    'joint_states_topic': ('joint_states', 'sensor_msgs/JointState of the simulator'),
+    'pot_voltages_topic': ('pot_voltages', 'geometry_msgs/Vector3Stamped, Y (x = Y1, z = Y2, '
+                           'y = Y3) stamped with the time of the sample'),
+    'applied_voltages_topic': ('applied_voltages', 'geometry_msgs/Vector3Stamped, the '
+                               'voltages applied from each stamp on (x = U1, z = U2, '
+                               'y = U3): the U that is scored'),
+    'joint_states_topic': ('joint_states', 'sensor_msgs/JointState, the true state (stamped; '
+                           'in the bag and the figure)'),
+    'stamped_command_topic': ('voltage_cmd_stamped', 'geometry_msgs/Vector3Stamped commands '
+                              '(stamp = the simulated time they apply from): published in '
+                              'drive mode, recorded'),
+    'command_topics': (list(DEFAULT_INPUT_TOPICS), 'per-axis std_msgs/Float64 commands U1..U3: '
+                       'recorded; U (at receive time) when no applied record arrives'),
+    'command_array_topic': ('voltage_cmd', 'std_msgs/Float64MultiArray [U1, U2, U3] commands: '
+                            'recorded; U (at receive time) when no applied record arrives'),
+    'output_topics': (list(DEFAULT_OUTPUT_TOPICS), 'per-axis std_msgs/Float64 potentiometer '
+                      'topics Y1..Y3: recorded; Y (at receive time) when pot_voltages is '
+                      'missing'),
     'reset_service': ('reset', 'std_srvs/Trigger of the simulator (drive mode)'),
-    'pause_service': ('pause', "std_srvs/SetBool of the simulator (drive mode; '' = none)"),
-    'command_rate': (20.0, 'Hz (ROS clock): rate of the command messages in drive mode'),
-    'startup_timeout': (10.0, 's (wall): wait for the simulator or a first message; also '
-                        'the longest silence tolerated while recording'),
-    'executor': ('single', '"single" (SingleThreadedExecutor: sequence numbers, exact '
-                 'stamps) or "events" (EventsExecutor: higher rates, receive-time stamps)'),
-    'write_bag': (True, 'write the rosbag2 bag'),
+    'pause_service': ('pause', 'std_srvs/SetBool of the simulator: stops its time while the '
+                      "drive is set up (drive mode; '' = none, the simulator must run lockstep)"),
+    'simulator_node': ('transelevator_sim', "the simulator's node (drive mode): its lockstep "
+                       'and publish_rate parameters choose the protocol and size the window '
+                       "('' = do not ask: schedule_window, as in lockstep)"),
+    'schedule_window': (0.2, 's of simulated time: lockstep drive, how far ahead of the latest '
+                        'sample received the schedule is sent (kept within 2..50 publish '
+                        'periods)'),
+    'schedule_lead': (1.0, 's of simulated time: paced drive, how far ahead of the latest '
+                      'sample received the schedule is sent (a command that arrives after '
+                      'its time is applied late, and the applied record says so)'),
+    'startup_timeout': (10.0, 's (wall): longest wait for the simulator or a first message; '
+                        'also the longest silence tolerated while recording'),
+    'executor': ('single', "'single' (SingleThreadedExecutor) or 'events' (rclpy's "
+                 'EventsExecutor: less CPU per message)'),
+    'write_bag': (True, 'write the rosbag2 bag (MCAP) of every message received'),
     'write_figure': (True, 'write report.png'),
 }
 """Parameter name: (default, description).  All read-only."""
 
-NUMERIC = ('duration', 'max_rmse_y', 'command_rate', 'startup_timeout')
+NUMERIC = ('duration', 'max_rmse_y', 'startup_timeout', 'schedule_window', 'schedule_lead')
+POSITIVE = ('schedule_window', 'schedule_lead')
 TOPIC_LISTS = ('command_topics', 'output_topics', 'reference_input_topics',
                'reference_output_topics')
 
@@ -71,8 +100,9 @@ def check_parameters(cfg: Dict) -> Dict:
             raise ValueError(f'parameter {name} must be a finite number >= 0, got '
                              f'{value!r}')
         cfg[name] = float(value)
-    if cfg['command_rate'] <= 0:
-        raise ValueError('parameter command_rate must be > 0 Hz')
+    for name in POSITIVE:
+        if cfg[name] <= 0:
+            raise ValueError(f'parameter {name} must be > 0 s, got {cfg[name]!r}')
     if cfg['drive'] and cfg['duration'] <= 0:
         raise ValueError('parameter duration must be > 0 s in drive mode')
     if cfg['executor'] not in EXECUTORS:
@@ -84,6 +114,35 @@ def check_parameters(cfg: Dict) -> Dict:
             raise ValueError(f'parameter {name} must list 3 topic names, got {value!r}')
         cfg[name] = value
     return cfg
+
+
+def _type(default) -> str:
+    if isinstance(default, bool):
+        return 'bool'
+    if isinstance(default, float):
+        return 'double'
+    if isinstance(default, list):
+        return 'string[]'
+    return 'string'
+
+
+def _default(default) -> str:
+    if isinstance(default, bool):
+        return str(default).lower()
+    if isinstance(default, list):
+        return ', '.join(default)
+    if default == '':
+        return "''"
+    return f'{default:g}' if isinstance(default, float) else str(default)
+
+
+def markdown_table() -> str:
+    """Return the parameter table of docs/validator.md, generated from :data:`PARAMETERS`."""
+    lines = ['| name | type | default | description |', '|---|---|---|---|']
+    for name, (default, description) in PARAMETERS.items():
+        lines.append(f'| `{name}` | {_type(default)} | {_default(default)} | '
+                     f'{description.replace("|", chr(92) + "|")} |')
+    return '\n'.join(lines)
 
 
 def usage() -> str:

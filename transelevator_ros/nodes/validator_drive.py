@@ -13,29 +13,35 @@
 # limitations under the License.
 
 """
-The validator's phases (wall-clock state machine): passive recording and drive mode.
+The validator's phases: passive recording, and the drive at intended simulated times.
 
-Drive mode: find the simulator's services, pause it, reset it, wait until its endpoints match
-this node's, let in-flight messages settle, publish the first command while it is paused,
-resume it and publish the reference's input profile at ``command_rate`` until ``duration``
-(ROS clock) has passed; then command 0 V and let that reach the simulator and the bag.
-Passive mode: wait for a first message, record until ``duration`` or a signal.
-Mixed into :class:`transelevator_ros.nodes.validator_node.ValidatorNode`.
+A state machine ticked every 20 ms of wall time; what depends on the crane's progress runs
+in the sample callbacks, on the stamps.  Drive mode (docs/validator.md, "Drive protocol"):
+read the simulator's ``lockstep`` and ``publish_rate`` parameters, wait until its endpoints
+match, pause it (paced), reset it twice, take ``t0`` from the stamps
+(:class:`~transelevator_ros.core.drive_protocol.ResetMarker`), send the first window of the
+stamped schedule, resume it, and from then on keep the schedule a window ahead of the
+latest sample received (:class:`~transelevator_ros.core.drive_protocol.WindowedSender`);
+0 V at ``t0 + duration``.  Mixed into
+:class:`transelevator_ros.nodes.validator_node.ValidatorNode`.
 """
 
-import re
+from collections import deque
 import time
-from typing import Tuple
+from typing import Optional
 
-from std_msgs.msg import Float64
+from rclpy.duration import Duration
 from std_srvs.srv import SetBool, Trigger
 
+from .sim_outputs import time_msg, vector_msg
+from ..core.drive_protocol import (commands_in, grid_end, hold_for, ResetMarker,
+                                   window_for, WindowedSender)
 from ..core.metrics import NS_PER_S
 
-RESET_TIME = re.compile(r'at simulated time ([0-9]+(?:\.[0-9]*)?) s')
-"""sim_node's reset response: the simulated time of the reset."""
 SETTLE_S = 0.3
-"""Wall time given to in-flight messages and commands while the simulator is paused."""
+"""Wall time without a message of the window before the recording is closed."""
+PRE_T0 = 10_000
+"""Stamped messages kept while the reset step is located (replayed from t0 on)."""
 
 
 class PhasesMixin:
@@ -57,24 +63,25 @@ class PhasesMixin:
     def _finish_phase(self, why: str) -> None:
         if self.phase in ('done', 'stopping'):
             return
-        self.recording = False
         self.get_logger().info(f'recording ended: {why}')
-        if self.cfg['drive'] and self.command_publishers:
-            try:
-                for publisher in self.command_publishers:
-                    publisher.publish(Float64(data=0.0))
-            except Exception:  # noqa: B902 (context already shut down)
-                pass
-            self._enter('stopping')  # spin a little longer: the stop reaches sim and bag
-            return
-        self.phase = 'done'
-        self.finished = True
+        if self.latest_stamp is not None and self.rec.t0 is not None and (
+                self.run.t_end is None or self.latest_stamp < self.run.t_end):
+            self.run.t_end = max(self.latest_stamp, self.rec.t0)  # interrupted: up to here
+        if self.sender is not None and not self.sender.done:
+            self._send(self.sender.stop(self.latest_stamp or self.sender.t0))
+        if self.paused_by_us:
+            self._resume()
+        self.taking_unstamped = False
+        self._enter('stopping')
+        self.last_window_message = time.monotonic()
 
     def _tick(self) -> None:
         if self.finished:
             return
         if self.phase == 'stopping':
-            if time.monotonic() - self.phase_started >= SETTLE_S:
+            now = time.monotonic()
+            if now - self.last_window_message >= SETTLE_S or self._timed_out():
+                self.recording = False
                 self.phase = 'done'
                 self.finished = True
             return
@@ -85,37 +92,96 @@ class PhasesMixin:
         else:
             self._passive_tick()
 
-    def _start_recording(self, t0: int, source: str) -> None:
-        self.run.t0, self.run.t0_source = t0, source
-        self.rec.start(t0, int(self.cfg['duration'] * NS_PER_S))
+    def _silent(self) -> bool:
+        if time.monotonic() - self.last_message_wall > self.cfg['startup_timeout']:
+            self._fail(f'no messages for {self.cfg["startup_timeout"]} s while recording '
+                       '(simulator gone?)')
+            return True
+        return False
 
-    def _check_recording(self) -> None:
-        duration = self.cfg['duration']
-        now = self.get_clock().now().nanoseconds
-        if duration > 0 and now - self.run.t0 >= int(duration * NS_PER_S):
-            self.run.t_end = self.run.t0 + int(duration * NS_PER_S)
-            self._finish_phase(f'duration {duration} s reached')
-        elif time.monotonic() - self.last_message_wall > self.cfg['startup_timeout']:
-            self.run.missing.append(f'no messages for {self.cfg["startup_timeout"]} s while '
-                                    'recording (simulator gone?)')
-            self._finish_phase('silence')
+    # --- samples ---------------------------------------------------------------------------
+    def on_stamped(self, kind: str, received: int, stamp: int, payload) -> None:
+        """Route a stamped sample ('pots', 'joints', 'applied') by phase and stamp."""
+        if kind != 'applied':
+            self.latest_stamp = stamp if self.latest_stamp is None else max(
+                self.latest_stamp, stamp)
+        if self.cfg['drive']:
+            if self.rec.t0 is None:
+                if self.marker is not None:
+                    if kind == 'pots':
+                        self.marker.add(stamp)
+                    self.pre_t0.append((kind, received, stamp, payload))
+                return
+            if stamp < self.rec.t0:
+                return
+        elif not self.recording:
+            return
+        elif self.rec.t0 is None and kind != 'applied':
+            self._start_passive_stamps(stamp)
+        if self.run.t_end is not None and stamp > self.run.t_end:
+            if kind == 'pots' and self.phase == 'driving':
+                self._drive_sample(stamp)
+            return
+        if self.phase == 'stopping':
+            self.last_window_message = time.monotonic()
+        self._take(kind, received, stamp, payload)
+        if kind == 'pots' and self.phase == 'driving':
+            self._drive_sample(stamp)
+
+    def on_unstamped(self, kind: str, k: Optional[int], received: int, values) -> None:
+        """Route a command or per-axis potentiometer sample (receive-time stamps)."""
+        if not self.taking_unstamped:
+            return
+        if self.rec.origins['receive'] is None:
+            self.rec.start('receive', received, self._duration_ns())
+            self.run.t_end_receive = (received + self._duration_ns()
+                                      if self._duration_ns() else None)
+            self._announce()
+        if self.run.t_end_receive is not None and received > self.run.t_end_receive:
+            return
+        if kind == 'command':
+            self.rec.take_command(k, received, values)
+        else:
+            self.rec.take_axis_output(k, received, values[0])
+
+    def _duration_ns(self) -> int:
+        return int(round(self.cfg['duration'] * NS_PER_S))
 
     # --- passive ---------------------------------------------------------------------------
+    def _announce(self) -> None:
+        if not self.cfg['drive'] and self.phase in ('setup', 'waiting'):
+            if not getattr(self, '_announced', False):
+                self._announced = True
+                self.get_logger().info('first message received: recording')
+
+    def _start_passive_stamps(self, stamp: int) -> None:
+        self._announce()
+        self.rec.start('stamp', stamp, self._duration_ns())
+        self.run.t0, self.run.t0_source = stamp, 'stamp of the first sample received'
+        self.run.t_end = stamp + self._duration_ns() if self._duration_ns() else None
+
     def _passive_tick(self) -> None:
         if self.phase == 'setup':
-            self.recording = True
+            self.recording = self.taking_unstamped = True
             self._enter('waiting')
         if self.phase == 'waiting':
-            if self.run.t0 is not None:
+            if self.rec.t0 is not None or self.rec.origins['receive'] is not None:
                 self._enter('recording')
                 self.last_message_wall = time.monotonic()
             elif self._timed_out():
                 self._fail(f'no messages on any recorded topic within startup_timeout '
                            f'{self.cfg["startup_timeout"]} s')
             return
-        self._check_recording()
+        if self.run.t_end is not None and self.latest_stamp is not None and \
+                self.latest_stamp >= self.run.t_end:
+            self._finish_phase(f'duration {self.cfg["duration"]} s of simulated time reached')
+        elif self.rec.t0 is None and self.run.t_end_receive is not None and \
+                self.get_clock().now().nanoseconds >= self.run.t_end_receive:
+            self._finish_phase(f'duration {self.cfg["duration"]} s reached (validator clock)')
+        else:
+            self._silent()
 
-    # --- drive -----------------------------------------------------------------------------
+    # --- drive: setup ----------------------------------------------------------------------
     def _drive_tick(self) -> None:
         if self.phase == 'setup':
             self._enter('services')
@@ -124,24 +190,55 @@ class PhasesMixin:
             handler()
 
     def _phase_services(self) -> None:
-        if self.reset_client.service_is_ready():
-            self.use_pause = bool(self.pause_client and self.pause_client.service_is_ready())
-            if self.use_pause:
-                self._future = self.pause_client.call_async(SetBool.Request(data=True))
-                self._enter('pausing')
-            else:
-                self._call_reset()
+        if not self.reset_client.service_is_ready():
+            if self._timed_out():
+                self._fail(f'simulator not found: no service {self._reset_name} within '
+                           f'startup_timeout {self.cfg["startup_timeout"]} s')
+            return
+        if self.parameters_client is not None and self.parameters_client.service_is_ready():
+            self._future = self.parameters_client.call_async(self.parameters_request())
+            self._enter('parameters')
+        elif self.parameters_client is None or self._timed_out():
+            if self.parameters_client is not None:
+                self.run.warnings.append(f'the simulator node {self.cfg["simulator_node"]!r} '
+                                         'did not answer: its mode and publish rate unknown')
+            self._enter('matching')
+
+    def _phase_parameters(self) -> None:
+        if self._future.done():
+            self.take_simulator_parameters(self._future.result())
+            self._enter('matching')
         elif self._timed_out():
-            self._fail(f'simulator not found: no service {self._reset_name} within '
+            self.run.warnings.append('the simulator did not answer get_parameters')
+            self._enter('matching')
+
+    def _phase_matching(self) -> None:
+        unmatched = self.unmatched()
+        if not unmatched:
+            self._pause_or_reset()
+        elif self._timed_out():
+            self._fail(f'no simulator endpoints matched on {", ".join(unmatched)} within '
                        f'startup_timeout {self.cfg["startup_timeout"]} s')
+
+    def _pause_or_reset(self) -> None:
+        ready = self.pause_client is not None and self.pause_client.service_is_ready()
+        if ready and self.sim_lockstep is not True:
+            self._future = self.pause_client.call_async(SetBool.Request(data=True))
+            self._enter('pausing')
+        else:
+            self._reset()
 
     def _phase_pausing(self) -> None:
         if self._future.done():
-            self._call_reset()
+            self.paused_by_us = True
+            self._reset()
         elif self._timed_out():
             self._fail('the simulator did not answer the pause request')
 
-    def _call_reset(self) -> None:
+    def _reset(self) -> None:
+        self.marker = ResetMarker()
+        self.pre_t0 = deque(maxlen=PRE_T0)
+        self.resets = 0
         self._future = self.reset_client.call_async(Trigger.Request())
         self._enter('resetting')
 
@@ -152,78 +249,81 @@ class PhasesMixin:
                 message = result.message if result is not None else 'no response'
                 self._fail(f'the simulator refused the reset: {message}')
                 return
-            self.reset_message = result.message
-            self._enter('matching')
+            self.resets += 1
+            if self.resets == 1:  # the second reset marks the reset step in the stamps
+                self._future = self.reset_client.call_async(Trigger.Request())
+                self.phase_started = time.monotonic()
+            else:
+                self._enter('locating')
         elif self._timed_out():
             self._fail('the simulator did not answer the reset request')
 
-    def _unmatched(self):
-        own = 1  # this node's own recording subscription on each command topic
-        names = [p.topic_name for p in self.command_publishers
-                 if p.get_subscription_count() <= own]
-        names += [topic for topic, subscription in self.output_subscriptions.items()
-                  if subscription.get_publisher_count() == 0]
-        return names
-
-    def _phase_matching(self) -> None:
-        unmatched = self._unmatched()
-        if not unmatched:
-            self._enter('settling')
+    def _phase_locating(self) -> None:
+        if self.marker.t0 is not None:
+            self._start_drive(self.marker.t0)
         elif self._timed_out():
-            self._fail(f'no simulator endpoints matched on {", ".join(unmatched)} within '
-                       f'startup_timeout {self.cfg["startup_timeout"]} s')
+            self._fail('no two samples with the same stamp after two resets: the simulator '
+                       'kept running between them (it needs lockstep or a pause service)')
 
-    def _phase_settling(self) -> None:
-        if time.monotonic() - self.phase_started < SETTLE_S:
-            return
-        self.rec.clear()
-        self.recording = True
-        self._publish_profile(0)
-        if self.use_pause:
-            self._enter('commanding')
-        else:
-            self._start_drive()
+    # --- drive: the schedule -----------------------------------------------------------------
+    def _start_drive(self, t0: int) -> None:
+        duration = self._duration_ns()
+        self.run.t0, self.run.t0_source = t0, 'stamp of the reset sample (two resets, one step)'
+        self.run.t_end = t0 + duration
+        self.rec.start('stamp', t0, duration)
+        now = self.get_clock().now().nanoseconds
+        self.rec.start('receive', now, duration)
+        self.run.t_end_receive = now + duration
+        self.recording = self.taking_unstamped = True
+        self.last_message_wall = time.monotonic()
+        window, why = window_for(self.cfg['schedule_window'], self.sim_period,
+                                 self.sim_lockstep is not False, self.cfg['schedule_lead'])
+        self.sender = WindowedSender(self.schedule, t0, t0 + duration, window,
+                                     hold_for(self.sim_timeout))
+        self.run.drive.update({'t0_ns': t0, 'end_ns': t0 + duration, 'window_s':
+                               window / NS_PER_S, 'window': why})
+        replay, self.pre_t0 = self.pre_t0, deque()
+        for kind, received, stamp, payload in replay:
+            self.on_stamped(kind, received, stamp, payload)
+        self._send(self.sender.advance(t0))
+        self.get_logger().info(f'driving from the reset at simulated time {t0 / NS_PER_S:.6f} s '
+                               f'({why})')
+        self._enter('acking' if self.paused_by_us else 'driving')
 
-    def _phase_commanding(self) -> None:
-        # the first command reaches the paused simulator before time runs again
-        if time.monotonic() - self.phase_started >= SETTLE_S:
-            self._start_recording(*self._paused_start())
-            self._future = self.pause_client.call_async(SetBool.Request(data=False))
-            self._start_drive()
+    def _phase_acking(self) -> None:
+        # paced: resume once the first window reached the simulator's reader
+        if self.stamped_publisher.wait_for_all_acked(Duration(seconds=0)) or self._timed_out():
+            self._resume()
+            self._enter('driving')
+            if self.latest_stamp is not None:
+                self._drive_sample(self.latest_stamp)
+
+    def _resume(self) -> None:
+        if self.pause_client is not None and self.paused_by_us:
+            self.paused_by_us = False
+            try:
+                self.pause_client.call_async(SetBool.Request(data=False))
+            except Exception:  # noqa: B902 (context already shut down)
+                pass
 
     def _phase_driving(self) -> None:
-        self._check_recording()
+        self._silent()
 
-    def _paused_start(self) -> Tuple[int, str]:
-        """
-        Return the time from which the first command acts: the paused simulator time.
+    def _drive_sample(self, stamp: int) -> None:
+        self._send(self.sender.advance(stamp))
+        period = self.sim_period or self.rec.counters['pots'].period
+        if self.sender.done and grid_end(self.run.t_end, period, stamp):
+            self._finish_phase(f'duration {self.cfg["duration"]} s of simulated time reached')
 
-        sim_node's reset response says ``at simulated time S s``; with ``use_sim_time`` that
-        is the validator's time base (the ``/clock`` it publishes may lag it by up to one
-        publish period, the last sample before the pause).  Otherwise the validator's clock.
-        """
-        now = self.get_clock().now().nanoseconds
-        match = RESET_TIME.search(getattr(self, 'reset_message', '') or '')
-        if match and self.get_parameter('use_sim_time').value:
-            reported = round(float(match.group(1)) * NS_PER_S)
-            if abs(reported - now) < NS_PER_S:  # a sanity bound on the parsed value
-                return reported, 'simulated time in the reset response'
-        return now, 'validator clock at the end of the pause'
-
-    def _start_drive(self) -> None:
-        if self.run.t0 is None:
-            self._start_recording(self.get_clock().now().nanoseconds,
-                                  'validator clock at the first command')
-        self._enter('driving')
-        self.last_message_wall = time.monotonic()
-        self._command_timer = self.create_timer(1.0 / self.cfg['command_rate'],
-                                                self._command_tick)
-        self.get_logger().info('driving: publishing the reference input profile')
-
-    def _command_tick(self) -> None:
-        if self.phase == 'driving' and self.run.t0 is not None:
-            self._publish_profile(self.get_clock().now().nanoseconds - self.run.t0)
-
-    def _publish_profile(self, t_ns: int) -> None:
-        for publisher, value in zip(self.command_publishers, self.reference.input_at(t_ns)):
-            publisher.publish(Float64(data=float(value)))
+    def _send(self, commands) -> None:
+        for stamp, values in commands:
+            message = vector_msg(time_msg(stamp), values)
+            try:
+                self.stamped_publisher.publish(message)
+            except Exception:  # noqa: B902 (context already shut down)
+                return
+            self.record_sent(message)
+        if commands:
+            self.run.drive['commands_sent'] = self.run.drive.get('commands_sent', 0) + \
+                len(commands)
+            self.get_logger().debug(f'sent {commands_in(commands)}')

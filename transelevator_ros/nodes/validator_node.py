@@ -17,19 +17,21 @@ The validator: records one crane's topics and scores them with eq. 52 against a 
 
 Node ``transelevator_validator``, a thin adapter: parameters, subscriptions, timers and
 signals here; what the messages feed is rclpy-free in ``transelevator_ros.core``:
-:mod:`~transelevator_ros.core.recording` (counts, stamps, the streaming eq. 52 of
-:mod:`~transelevator_ros.core.scoring`, the figure's bounded traces),
+:mod:`~transelevator_ros.core.recording` (counts, the streaming eq. 52 of
+:mod:`~transelevator_ros.core.scoring` on the stamps, the figure's bounded traces),
+:mod:`~transelevator_ros.core.drive_protocol` (schedule, reset marker, window),
 :mod:`~transelevator_ros.core.bagio` (the bag, written as messages come),
 :mod:`~transelevator_ros.core.report` and :mod:`~transelevator_ros.core.figure` (the end).
 
-It subscribes (relative names, so it follows a namespace) to the three command topics
-(U1..U3), the three potentiometer topics (Y1..Y3) and ``joint_states`` with
-:func:`transelevator_ros.nodes.qos.record_qos`, and writes every message received into a
-rosbag2 bag (MCAP) under ``output_dir/bag``.  In drive mode it first pauses and resets the
-simulator and publishes the reference's input profile for ``duration`` seconds
+It subscribes (relative names, so it follows a namespace) to ``pot_voltages`` (Y),
+``applied_voltages`` (U as applied) and ``joint_states``, all stamped in simulated time, and,
+for the bag and for a rig without an applied record, to the command topics and the per-axis
+potentiometer topics; every message received goes into a rosbag2 bag (MCAP) under
+``output_dir/bag``.  In drive mode it resets the simulator and applies the input schedule at
+intended simulated times as ``voltage_cmd_stamped``
 (:mod:`~transelevator_ros.nodes.validator_drive`); otherwise it records passively.  At the
-end, or on SIGINT/SIGTERM, it closes the bag and writes ``report.json``, ``report.png`` and
-a table in the log.
+end, or on SIGINT/SIGTERM, it closes the bag and writes ``report.json``, ``report.png`` and a
+table in the log.
 
 Output directory (:mod:`~transelevator_ros.core.outdir`): a rerun into an ``output_dir``
 that holds an earlier run's results refuses at start and writes nothing; no file is ever
@@ -53,15 +55,14 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
-from std_srvs.srv import SetBool, Trigger
 
-from .qos import command_qos, record_qos
 from .spinning import non_ros_arguments
 from .validator_drive import PhasesMixin
+from .validator_topics import TopicsMixin
 from ..core import optional, outdir
-from ..core.recording import CLOCK_MISMATCH_NS, Recording
+from ..core.drive_protocol import (DriveSchedule, schedule_from_csv, schedule_from_reference,
+                                   ScheduleError)
+from ..core.recording import CLOCK_MISMATCH_NS
 from ..core.reference import load_reference, Reference, ReferenceDataError
 from ..core.report import (
     analyse, base_report, EXIT_INCOMPLETE, EXIT_OK, RunFacts, settle, table, to_json)
@@ -75,36 +76,42 @@ class SetupError(ValueError):
     """A parameter, reference, dependency or output directory that prevents the run."""
 
 
-def _sequence(info) -> int:
-    return int(info['publication_sequence_number'] or 0) if info else 0
-
-
-class ValidatorNode(PhasesMixin, Node):
+class ValidatorNode(PhasesMixin, TopicsMixin, Node):
     """Record one crane, optionally drive it, and score it with eq. 52 (module docstring)."""
 
     def __init__(self, **kwargs):
         super().__init__(VALIDATOR_NODE_NAME, **kwargs)
         self.cfg: Dict = {}
         self.finished = self.stop_requested = self.recording = False
+        self.taking_unstamped = self.paused_by_us = False
         self.run = RunFacts(mode='passive')
         self.bag = None
         self.channels: Dict[str, int] = {}
         self.output_dir: Optional[Path] = None
         self.reference: Optional[Reference] = None
+        self.schedule: Optional[DriveSchedule] = None
         self.setup_error: Optional[str] = None
         self.phase = 'setup'
-        self.last_message_wall = self.phase_started = time.monotonic()
+        self.last_message_wall = self.phase_started = self.last_window_message = \
+            time.monotonic()
         self.known_gids: Optional[set] = None
-        self.command_publishers = []
-        self._future = self._command_timer = None
+        self.latest_stamp: Optional[int] = None
+        self.marker = self.sender = self.pause_client = self.parameters_client = None
+        self.stamped_publisher = None
+        self.sim_lockstep: Optional[bool] = None
+        self.sim_period: Optional[int] = None
+        self.sim_timeout: Optional[float] = None
+        self.pre_t0 = []
+        self._future = None
         self.report: Optional[Dict] = None
         try:
             self._declare()
             self._check_dependencies()
             self.output_dir = self._prepare_output()
             self.reference = self._load_reference()
+            self.schedule = self._load_schedule()
             self._create_interfaces()
-            self._open_bag()
+            self._start_bag()
         except SetupError as exc:
             self.setup_error = str(exc)
             self.get_logger().error(self.setup_error)
@@ -161,131 +168,29 @@ class ValidatorNode(PhasesMixin, Node):
         except ReferenceDataError as exc:
             raise SetupError(f'reference: {exc}') from None
 
+    def _load_schedule(self) -> Optional[DriveSchedule]:
+        if not self.cfg['drive']:
+            return None
+        try:
+            schedule = (schedule_from_csv(Path(self.cfg['inputs']).expanduser())
+                        if self.cfg['inputs'] else schedule_from_reference(self.reference))
+        except ScheduleError as exc:
+            raise SetupError(f'inputs: {exc}') from None
+        self.run.drive = {'schedule': schedule.source, 'change_points': int(len(schedule.times))}
+        return schedule
+
+    def _start_bag(self) -> None:
+        from ..core.bagio import BagError
+        try:
+            self._open_bag()
+        except BagError as exc:
+            raise SetupError(str(exc)) from None
+
     def _create_interfaces(self) -> None:
         try:
             self._create_endpoints()
         except Exception as exc:  # noqa: B902 (invalid topic or service names)
             raise SetupError(f'topic or service names: {exc}') from None
-
-    def _create_endpoints(self) -> None:
-        from ..core.cdr import Decoder
-        self.decode = Decoder()
-        with_info = self.cfg['executor'] == 'single'
-        topics = {'u': [self.resolve_topic_name(t) for t in self.cfg['command_topics']],
-                  'y': [self.resolve_topic_name(t) for t in self.cfg['output_topics']],
-                  'joints': self.resolve_topic_name(self.cfg['joint_states_topic'])}
-        self.rec = Recording({'u': self.reference.inputs, 'y': self.reference.outputs},
-                             topics, use_sequence=with_info)
-        self.output_subscriptions = {}
-        for k, topic in enumerate(topics['u']):
-            self.create_subscription(Float64, topic, self._callback(self._on_command, k,
-                                                                    with_info),
-                                     record_qos(), raw=True)
-        for k, topic in enumerate(topics['y']):
-            self.output_subscriptions[topic] = self.create_subscription(
-                Float64, topic, self._callback(self._on_pot, k, with_info), record_qos(),
-                raw=True)
-        self.output_subscriptions[topics['joints']] = self.create_subscription(
-            JointState, topics['joints'], self._callback(self._on_joints, None, with_info),
-            record_qos(), raw=True)
-        if self.cfg['drive']:
-            self.command_publishers = [self.create_publisher(Float64, t, command_qos())
-                                       for t in topics['u']]
-            self.reset_client = self.create_client(Trigger, self.cfg['reset_service'])
-            self._reset_name = self.resolve_service_name(self.cfg['reset_service'])
-            self.pause_client = (self.create_client(SetBool, self.cfg['pause_service'])
-                                 if self.cfg['pause_service'] else None)
-
-    def _open_bag(self) -> None:
-        if not self.cfg['write_bag']:
-            return
-        from ..core.bagio import BagError, BagWriter
-        try:
-            self.bag = BagWriter(self.output_dir / 'bag')
-        except BagError as exc:
-            raise SetupError(str(exc)) from None
-        for counter in self.rec.counters['u'] + self.rec.counters['y']:
-            self.channels[counter.topic] = self.bag.add_topic(counter.topic,
-                                                              'std_msgs/msg/Float64')
-        joints = self.rec.counters['joints'].topic
-        self.channels[joints] = self.bag.add_topic(joints, 'sensor_msgs/msg/JointState')
-        self.run.bag = str(self.output_dir / 'bag')
-
-    # --- messages --------------------------------------------------------------------------
-    def _callback(self, handler, k, with_info: bool):
-        if with_info:
-            return lambda raw, info: handler(k, raw, _sequence(info))
-        return lambda raw: handler(k, raw, 0)
-
-    def _receive(self, topic: str, raw: bytes) -> int:
-        """Write a message to the bag; return its receive time (ns, ROS clock)."""
-        now = self.get_clock().now().nanoseconds
-        self.last_message_wall = time.monotonic()
-        if self.bag is not None:
-            try:
-                self.bag.write(self.channels[topic], now, raw)
-            except Exception as exc:  # noqa: B902 (disk full, ...): keep scoring
-                self.run.bag_error = f'bag write failed: {exc}'
-                self.get_logger().error(self.run.bag_error)
-                bag, self.bag = self.bag, None
-                bag.abort()
-        return now
-
-    def _first_message(self, now: int) -> None:
-        if self.run.t0 is None and not self.cfg['drive']:
-            self._start_recording(now, 'first message received')
-            self.get_logger().info('first message received: recording')
-
-    def _on_command(self, k: int, raw: bytes, sequence: int) -> None:
-        counter = self.rec.counters['u'][k]
-        counter.received(sequence)
-        now = self._receive(counter.topic, raw)
-        if self.recording:
-            self._first_message(now)
-            self.rec.on_command(k, now, sequence, self.decode.float64(raw))
-
-    def _on_pot(self, k: int, raw: bytes, sequence: int) -> None:
-        counter = self.rec.counters['y'][k]
-        counter.received(sequence)
-        now = self._receive(counter.topic, raw)
-        if self.recording:
-            self._first_message(now)
-            reason = self.rec.on_pot_voltage(k, now, sequence, self.decode.float64(raw))
-            if reason:
-                self._restart(counter.topic, reason)
-
-    def _on_joints(self, _, raw: bytes, sequence: int) -> None:
-        counter = self.rec.counters['joints']
-        counter.received(sequence)
-        now = self._receive(counter.topic, raw)
-        if self.recording:
-            self._first_message(now)
-            reason = self.rec.on_joint_states(now, sequence, *self.decode.joint_state(raw))
-            if reason:
-                self._restart(counter.topic, reason)
-
-    def _restart(self, topic: str, reason: str) -> None:
-        if not self.recording:
-            return
-        at = self.get_clock().now().nanoseconds
-        self.run.restarts.append({'topic': topic, 'reason': reason, 'received_ns': at})
-        self.get_logger().error(f'simulator restart detected on {topic}: {reason}; '
-                                'stopping (the report covers the data before it)')
-        self._finish_phase('restart')
-
-    def _poll_graph(self) -> None:
-        if self.finished or not self.recording:
-            return
-        topic = self.rec.counters['joints'].topic
-        try:
-            gids = {bytes(i.endpoint_gid) for i in self.get_publishers_info_by_topic(topic)}
-        except Exception:  # noqa: B902 (graph query during shutdown)
-            return
-        if self.known_gids is None:
-            self.known_gids = gids or None
-        elif gids - self.known_gids:
-            self._restart(topic, 'the joint_states publisher was replaced (new DDS GID): a '
-                          'new simulator process')
 
     # --- the end ---------------------------------------------------------------------------
     def _close_bag(self) -> None:
@@ -323,7 +228,8 @@ class ValidatorNode(PhasesMixin, Node):
     def _figure(self, report: Dict, scores) -> None:
         from ..core import figure
         path = self.output_dir / 'report.png'
-        states = abs(report.get('clock_offset_ns', CLOCK_MISMATCH_NS)) < CLOCK_MISMATCH_NS
+        states = self.rec.chosen.name != 'received' or abs(
+            report.get('clock_offset_ns', CLOCK_MISMATCH_NS)) < CLOCK_MISMATCH_NS
         try:
             outdir.publish(path, lambda stream: figure.draw(
                 stream, self.rec, scores.window, self.run.t0, report.get('rmse_u'),
