@@ -22,8 +22,8 @@ an exact grid) runs while a passive validator records for ``--duration`` s, then
 
 - messages lost: ``joint_states`` from gaps in the stamp grid (exact); each potentiometer
   topic: ticks spanned by ``joint_states`` minus its messages in the bag, less one for the
-  ends (0 when none is missing); with the ``single`` executor also the DDS
-  publication-sequence gaps the validator counted (exact);
+  ends (0 when none is missing); and the losses the validator counted itself from the
+  stamp grid of ``pot_voltages`` and ``joint_states`` (exact);
 - the simulator's achieved publish rate (ticks in the bag per wall second): on a loaded
   machine the simulator, not the validator, may be what limits the rate;
 - CPU use of the validator process while recording (psutil, % of one core);
@@ -153,8 +153,8 @@ def run_one(executor, duration, publish_rate, workdir):
         'simulator_ticks_per_wall_s': round(losses['joint_states_ticks_spanned'] / wall, 1),
         'lost_joint_states_by_stamp_grid': losses['joint_states_lost'],
         'pot_voltage_shortfall_vs_ticks': losses['pot_voltage_shortfall'],
-        'lost_by_sequence_number': {t: v['lost'] for t, v in report['messages'].items()
-                                    if v['received']} if executor == 'single' else 'n/a',
+        'lost_by_stamp_grid_in_report': {t: v['lost'] for t, v in report['messages'].items()
+                                         if v['received'] and v['lost'] is not None},
     }
 
 

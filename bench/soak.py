@@ -18,10 +18,17 @@ Soak of sim_node and validator_node (run by hand; numbers for the closing note).
 ``python bench/soak.py fast [--sim-seconds 3600] [--factor 20]``: the simulator faster than
 real time (real_time_factor 20 by default, /clock), random commands on all axes changing every
 50 ms of simulated time (a commander on the simulated clock), the validator recording
-passively on the simulated clock.  Reports non-finite values and bound violations seen on
-joint_states, the messages the simulator published (its /diagnostics count, read while
-paused) against the messages in the validator's bag, and the resident memory of both nodes at
-start, every tenth of the run and at the end.
+passively (pot_voltages, applied_voltages, joint_states and the per-axis topics).  Reports
+non-finite values and bound violations seen on joint_states, the messages the simulator
+published (its /diagnostics count, read while paused; the applied record as a lossless
+subscriber counted it) against the messages in the validator's bag, and the resident memory
+of both nodes at start, every tenth of the run and at the end.
+
+``python bench/soak.py drive [--sim-seconds 3600]``: the simulator in lockstep, the validator
+in drive mode applying a random schedule (levels changing every 50 ms of simulated time) for
+the whole run: the crane waits for the validator, so nothing may be lost.  Reports the
+samples in the bag against the publish grid from the reset to the end, the validator's own
+loss count, and the resident memory of both nodes from the start of the drive on.
 
 ``python bench/soak.py realtime [--wall-seconds 3600]``: physics 1000 Hz, publish 100 Hz,
 real time: drift of the simulated time (joint_states stamps are simulated time with /clock)
@@ -63,6 +70,7 @@ os.environ['ROS_DOMAIN_ID'] = str(_take_domain_id())
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 
+from geometry_msgs.msg import Vector3Stamped  # noqa: E402
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 import rclpy  # noqa: E402
@@ -72,7 +80,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
-from transelevator_ros.nodes.qos import command_qos  # noqa: E402
+from transelevator_ros.nodes.qos import command_qos, lossless_qos  # noqa: E402
 
 TRAVEL = (0.45, 0.29, 0.23)
 
@@ -115,6 +123,9 @@ class Watcher:
         self.node.create_subscription(JointState, 'joint_states', self.on_joints,
                                       QoSProfile(depth=1000,
                                                  reliability=ReliabilityPolicy.RELIABLE))
+        self.applied = 0
+        self.node.create_subscription(Vector3Stamped, 'applied_voltages', self.on_applied,
+                                      lossless_qos())
         self.publishers = [self.node.create_publisher(Float64, f'{a}/voltage_cmd',
                                                       command_qos()) for a in 'xzy']
         self.rng = np.random.default_rng(seed)
@@ -132,6 +143,10 @@ class Watcher:
             self.out_of_bounds += 1
         self.stamps.append(message.header.stamp.sec + message.header.stamp.nanosec * 1e-9)
         self.receipts.append(time.monotonic())
+
+    def on_applied(self, message):
+        """Count an entry of the simulator's applied record."""
+        self.applied += 1
 
     def on_command(self):
         """Publish random voltages in [-24, 24] V on every axis."""
@@ -198,11 +213,13 @@ def soak_fast(args):
                       '-p', 'startup_timeout:=60.0')
     node = watcher.node
     while (node.count_subscribers('joint_states') < 2 or node.count_subscribers(
-            'x/voltage_cmd') < 2) and time.monotonic() - start_wall < 120:
+            'x/voltage_cmd') < 2 or node.count_subscribers('applied_voltages') < 2) and \
+            time.monotonic() - start_wall < 120:
         executor.spin_once(timeout_sec=0.1)
     time.sleep(1.0)
     published_before = sim_samples_published(node, executor)
     commands_before = watcher.commands
+    applied_before = watcher.applied
     rss_start = {'sim_node': rss_mb(sim), 'validator_node': rss_mb(validator)}
     paused = call_pause(node, executor, False) and paused
     run_wall = time.monotonic()
@@ -224,6 +241,7 @@ def soak_fast(args):
     published = sim_samples_published(node, executor) - published_before
     commands = watcher.commands - commands_before
     time.sleep(3.0)   # let the validator drain its queues
+    applied = watcher.applied - applied_before
     codes = {'validator_node': stop(validator), 'sim_node': stop(sim)}
     executor.shutdown()
     watcher.node.destroy_node()
@@ -232,7 +250,8 @@ def soak_fast(args):
     report = json.loads((out / 'report.json').read_text()) if (
         out / 'report.json').exists() else {}
     expected = {f'/{a}/pot_voltage': published for a in 'xzy'}
-    expected['/joint_states'] = published
+    expected['/joint_states'] = expected['/pot_voltages'] = published
+    expected['/applied_voltages'] = applied
     expected.update({f'/{a}/voltage_cmd': commands for a in 'xzy'})
     result = {
         'simulated seconds': round(sim_time, 3), 'wall seconds': round(wall, 1),
@@ -245,6 +264,10 @@ def soak_fast(args):
         'messages expected in the bag per topic': expected,
         'messages in bag per topic': counts,
         'missing from the bag': {t: expected[t] - counts.get(t, 0) for t in expected},
+        'lost by the stamp grid (validator report)': {
+            t: m['lost'] for t, m in report.get('messages', {}).items()
+            if m.get('lost') is not None},
+        'validator time base': report.get('time_base_kind'),
         'rss start MB': {k: round(v, 1) for k, v in rss_start.items()},
         'rss end MB': {k: round(v, 1) for k, v in rss_end.items()},
         'rss growth MB': {k: round(rss_end[k] - rss_start[k], 1) for k in rss_start},
@@ -257,6 +280,84 @@ def soak_fast(args):
         'output': str(out),
     }
     print(json.dumps(result, indent=2))
+
+
+def random_schedule(path, seconds, seed, period=0.05):
+    """Write a t,U1,U2,U3 schedule whose levels change every ``period`` s."""
+    rng = np.random.default_rng(seed)
+    steps = int(round(seconds / period))
+    levels = rng.uniform(-24.0, 24.0, size=(steps, 3)).tolist()
+    with open(path, 'w') as stream:
+        stream.write('t,U1,U2,U3\n')
+        for k, (u1, u2, u3) in enumerate(levels):
+            stream.write(f'{k * period:.3f},{u1!r},{u2!r},{u3!r}\n')
+
+
+def soak_drive(args):
+    """Drive a lockstep simulator with the validator for ``--sim-seconds`` of simulated time."""
+    out = Path(tempfile.mkdtemp(prefix='soak_drive_'))
+    random_schedule(out / 'schedule.csv', args.sim_seconds, args.seed)
+    sim = start('sim_node', '-p', 'lockstep:=true', '-p', f'publish_rate:={args.publish_rate}')
+    rclpy.init()
+    watcher = Watcher(use_sim_time=False)
+    executor = SingleThreadedExecutor()
+    executor.add_node(watcher.node)
+    validator = start('validator_node', '-p', 'drive:=true', '-p',
+                      f'duration:={args.sim_seconds}', '-p', f'output_dir:={out / "run"}',
+                      '-p', f'inputs:={out / "schedule.csv"}', '-p', 'write_figure:=false',
+                      '-p', f'schedule_window:={args.window}', '-p',
+                      f'executor:={args.executor}', '-p', 'startup_timeout:=60.0')
+    start_wall = time.monotonic()
+    while not watcher.samples and time.monotonic() - start_wall < 120:
+        executor.spin_once(timeout_sec=0.1)
+    rss_start = {'sim_node': rss_mb(sim), 'validator_node': rss_mb(validator)}
+    run_wall = time.monotonic()
+    first_stamp = watcher.stamps[-1] if watcher.stamps else 0.0
+    samples = []
+    rss_end = dict(rss_start)
+    while validator.poll() is None and sim.poll() is None:
+        executor.spin_once(timeout_sec=0.1)
+        sim_time = watcher.stamps[-1] - first_stamp if watcher.stamps else 0.0
+        try:   # the last reading while both run is the end's (an exited process reads 0)
+            reading = {'sim_node': rss_mb(sim), 'validator_node': rss_mb(validator)}
+        except psutil.NoSuchProcess:
+            break
+        if not all(reading.values()):
+            break
+        rss_end = reading
+        if sim_time >= len(samples) * args.sim_seconds / 10:
+            samples.append((round(sim_time, 1), round(rss_end['sim_node'], 1),
+                            round(rss_end['validator_node'], 1)))
+    wall = time.monotonic() - run_wall
+    codes = {'validator_node': validator.wait(timeout=600), 'sim_node': stop(sim)}
+    executor.shutdown()
+    watcher.node.destroy_node()
+    rclpy.try_shutdown()
+    report = json.loads((out / 'run' / 'report.json').read_text())
+    counts = bag_counts(out / 'run' / 'bag')
+    grid = int(round(args.sim_seconds * args.publish_rate)) + 1
+    print(json.dumps({
+        'simulated seconds': args.sim_seconds, 'wall seconds': round(wall, 1),
+        'publish rate (Hz sim)': args.publish_rate, 'schedule window s': args.window,
+        'executor': args.executor,
+        'stamped commands sent': report['drive'].get('commands_sent'),
+        'samples on the grid from the reset to the end': grid,
+        'pot_voltages in the bag (two at the reset step)': counts.get('/pot_voltages'),
+        'joint_states in the bag': counts.get('/joint_states'),
+        'lost by the stamp grid (validator report)': {
+            t: m['lost'] for t, m in report['messages'].items() if m['lost'] is not None},
+        'non-finite samples': watcher.non_finite, 'samples outside travel': watcher.out_of_bounds,
+        'rss start MB': {k: round(v, 1) for k, v in rss_start.items()},
+        'rss end MB': {k: round(v, 1) for k, v in rss_end.items()},
+        'rss growth MB': {k: round(rss_end[k] - rss_start[k], 1) for k in rss_start},
+        'rss every tenth of the run (sim s, sim_node MB, validator_node MB)': samples,
+        'rss growth after the first tenth MB (bounded buffers full)': {
+            'sim_node': round(rss_end['sim_node'] - samples[1][1], 1),
+            'validator_node': round(rss_end['validator_node'] - samples[1][2], 1),
+        } if len(samples) > 1 else None,
+        'e_y': report['rmse_y'], 'validator report status': report['status'],
+        'exit codes': codes, 'output': str(out),
+    }, indent=2))
 
 
 def soak_realtime(args):
@@ -300,7 +401,7 @@ def soak_realtime(args):
 def main():
     """Run one soak."""
     parser = argparse.ArgumentParser(description='sim_node / validator_node soak')
-    parser.add_argument('mode', choices=('fast', 'realtime'))
+    parser.add_argument('mode', choices=('fast', 'drive', 'realtime'))
     parser.add_argument('--sim-seconds', type=float, default=3600.0)
     parser.add_argument('--wall-seconds', type=float, default=3600.0)
     parser.add_argument('--publish-rate', type=float, default=20.0,
@@ -309,9 +410,13 @@ def main():
     parser.add_argument('--factor', type=float, default=20.0,
                         help='fast mode: real_time_factor (default 20; 0 = unpaced, about '
                         '150x here, faster than a Python recorder takes 4 topics)')
+    parser.add_argument('--window', type=float, default=1.0,
+                        help="drive mode: the validator's schedule_window, s (default 1)")
+    parser.add_argument('--executor', default='single', choices=('single', 'events'),
+                        help="drive mode: the validator's executor (default single)")
     parser.add_argument('--seed', type=int, default=1)
     args = parser.parse_args()
-    soak_fast(args) if args.mode == 'fast' else soak_realtime(args)
+    {'fast': soak_fast, 'drive': soak_drive, 'realtime': soak_realtime}[args.mode](args)
 
 
 if __name__ == '__main__':

@@ -154,11 +154,28 @@ def simulate_csv_constant(tmp_path, voltages, duration):
 
 
 def test_the_threshold_on_e_y_sets_exit_status_one(sim, tmp_path):
+    # without asking the simulator for its parameters: the lockstep window as given
     code, log = run_validator(tmp_path / 'strict', 'drive:=true', 'duration:=1.0',
-                              'max_rmse_y:=0.01', 'write_figure:=false')
+                              'max_rmse_y:=0.01', 'write_figure:=false', "simulator_node:=''")
     assert code == 1, log
     report = read_report(tmp_path / 'strict')
     assert report['status'] == 'threshold_failed' and report['rmse_y'] > 0.01
+    assert report['drive']['protocol'] == 'unknown' and report['drive']['window_s'] == 0.2
+    assert report['messages']['/pot_voltages']['lost'] == 0
+
+
+def test_a_paced_simulator_that_cannot_be_paused_is_refused_with_the_reason(tmp_path):
+    process = start_sim(*PACED_SIM)
+    try:
+        code, log = run_validator(tmp_path / 'nopause', 'drive:=true', 'duration:=1.0',
+                                  "pause_service:=''", 'startup_timeout:=5.0',
+                                  'write_figure:=false')
+    finally:
+        stop_process(process)
+    assert code == 2 and 'Traceback' not in log
+    report = read_report(tmp_path / 'nopause')
+    assert any('needs lockstep or a pause service' in m for m in report['missing'])
+    assert report['rmse_y'] is None
 
 
 def rig_reference(tmp_path, voltages, duration):

@@ -195,6 +195,11 @@ def table(report: Dict, output_dir) -> str:
     for name, values in (report.get('final_values_y') or {}).items():
         lines.append(f'{"final " + name + " (V)":<28}{paper_final[name]:>26.4f}'
                      f'{values["recorded"]:>12.4f}')
+    drive = report.get('drive') or {}
+    if drive.get('t0_ns') is not None:
+        lines.append(f'drive: {drive.get("protocol", "unknown")} protocol, {drive["schedule"]}, '
+                     f'from the reset at simulated time {drive["t0_ns"] / 1e9:.6f} s, '
+                     f'{drive.get("commands_sent", 0)} stamped commands')
     lines.append(f'status: {report["status"]} (exit {report.get("exit_status")}); '
                  f'report in {output_dir}')
     lines += [f'missing: {item}' for item in report.get('missing') or []]

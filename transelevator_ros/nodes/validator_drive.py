@@ -112,7 +112,7 @@ class PhasesMixin:
                         self.marker.add(stamp)
                     self.pre_t0.append((kind, received, stamp, payload))
                 return
-            if stamp < self.rec.t0:
+            if stamp < self.rec.t0 or not self.recording:
                 return
         elif not self.recording:
             return
@@ -221,16 +221,18 @@ class PhasesMixin:
                        f'startup_timeout {self.cfg["startup_timeout"]} s')
 
     def _pause_or_reset(self) -> None:
+        """Paced: pause.  Lockstep: make sure it is not paused (an earlier run may have)."""
         ready = self.pause_client is not None and self.pause_client.service_is_ready()
-        if ready and self.sim_lockstep is not True:
-            self._future = self.pause_client.call_async(SetBool.Request(data=True))
+        if ready:
+            self._future = self.pause_client.call_async(
+                SetBool.Request(data=self.sim_lockstep is not True))
             self._enter('pausing')
         else:
             self._reset()
 
     def _phase_pausing(self) -> None:
         if self._future.done():
-            self.paused_by_us = True
+            self.paused_by_us = self.sim_lockstep is not True
             self._reset()
         elif self._timed_out():
             self._fail('the simulator did not answer the pause request')

@@ -176,7 +176,8 @@ class ValidatorNode(PhasesMixin, TopicsMixin, Node):
                         if self.cfg['inputs'] else schedule_from_reference(self.reference))
         except ScheduleError as exc:
             raise SetupError(f'inputs: {exc}') from None
-        self.run.drive = {'schedule': schedule.source, 'change_points': int(len(schedule.times))}
+        self.run.drive = {'schedule': schedule.source, 'change_points': int(len(schedule.times)),
+                          'protocol': 'unknown'}
         return schedule
 
     def _start_bag(self) -> None:
