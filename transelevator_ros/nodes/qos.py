@@ -15,10 +15,15 @@
 """
 QoS profiles of the transelevator topics, in one place (node side: imports rclpy).
 
-- Outputs (``*/pot_voltage``, ``joint_states``) are sensor data, but offered RELIABLE with a
-  deep history: a RELIABLE offer matches both a BEST_EFFORT subscriber (a controller using
-  ``qos_profile_sensor_data``, which then gets the newest samples and never stalls the
-  simulator) and a RELIABLE one (the validator, which loses nothing).
+- Outputs (``*/pot_voltage``, ``pot_voltages``, ``joint_states``) are sensor data, but offered
+  RELIABLE with a deep history: a RELIABLE offer matches both a BEST_EFFORT subscriber (a
+  controller using ``qos_profile_sensor_data``, which then gets the newest samples and never
+  stalls the simulator) and a RELIABLE one (the validator, which loses nothing).  The depth
+  is the writer's repair window: a sample the reader's middleware did not get at once (its
+  process starved of CPU for a moment) is re-sent from this history, so it must hold what
+  the fastest fast mode publishes while a reader catches up: 100,000 samples, about 3 s at
+  the measured top speed.  A history holds only samples not yet acknowledged, so the depth
+  costs memory only while a reader lags (measured: no growth of the resident memory).
 - Commands (``*/voltage_cmd``, ``voltage_cmd``) are KEEP_LAST with a short queue: only the
   newest command matters, and a flood cannot build up memory or latency in the simulator.
   RELIABLE by default; ``command_reliability: best_effort`` makes the subscriptions
@@ -34,7 +39,7 @@ QoS profiles of the transelevator topics, in one place (node side: imports rclpy
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-OUTPUT_DEPTH = 100
+OUTPUT_DEPTH = 100_000
 COMMAND_DEPTH = 10
 SCHEDULE_DEPTH = 10000
 RECORD_DEPTH = 1000
@@ -82,8 +87,11 @@ def lossless_qos() -> QoSProfile:
     """
     Return the QoS of a subscriber that must lose no sample: reliable, KEEP_ALL.
 
-    With it, fast mode and lockstep wait for the subscriber (flow control); in paced mode it
-    keeps every sample its executor has not taken yet.
+    Its middleware keeps every sample received until the callback takes it (memory grows
+    while the callback lags); nothing waits for it, in any mode.  Fast mode loses nothing for
+    it while its middleware stays within the writer's repair window (:data:`OUTPUT_DEPTH`
+    samples, measured: 0 lost on a loaded machine); lockstep with a windowed driver bounds
+    the lag on any load (docs/sim_node.md).
     """
     return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)

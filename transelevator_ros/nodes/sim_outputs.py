@@ -15,16 +15,21 @@
 """
 The simulator's output topics: samples stamped with simulated time, and the applied inputs.
 
-Per output sample (a physics step on the publish grid), in this order: ``/clock`` (when
-enabled), ``{x,z,y}/pot_voltage`` (std_msgs/Float64, when enabled), ``pot_voltages``
-(geometry_msgs/Vector3Stamped: x = Y1, y = Y3, z = Y2, the crane's own x/y/z axes),
-``joint_states`` (sensor_msgs/JointState, the true state).  Every stamp is the simulated time
-of the sample, ``step / physics_rate``.  ``applied_voltages`` (Vector3Stamped, same axis
-mapping: x = U1, y = U3, z = U2) is published at every change of the applied input.
+Samples are published in batches (the samples due at one tick; 1 in paced mode at the usual
+rates, up to :data:`~transelevator_ros.nodes.sim_node.BATCH` in fast mode and lockstep):
+first ``/clock`` at the time of the batch's last sample (when enabled; so a node on simulated
+time never receives a sample from its future), then per output sample (a physics step on the
+publish grid), in this order: ``{x,z,y}/pot_voltage`` (std_msgs/Float64, when enabled),
+``pot_voltages`` (geometry_msgs/Vector3Stamped: x = Y1, y = Y3, z = Y2, the crane's own x/y/z
+axes), ``joint_states`` (sensor_msgs/JointState, the true state).  Every stamp is the
+simulated time of the sample, ``step / physics_rate``.  ``applied_voltages``
+(Vector3Stamped, same axis mapping: x = U1, y = U3, z = U2) is published at every change of
+the applied input.  The samples go out as bytes serialized in batches (:mod:`.sim_wire`):
+the same messages, about four times cheaper to publish.
 """
 
 import array
-from typing import Sequence, Tuple
+from typing import Callable, Sequence, Tuple
 
 from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import Vector3Stamped
@@ -35,6 +40,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from .qos import applied_qos, clock_qos, output_qos
+from .sim_wire import CdrBatch, WireError
 from ..core.params import AXES
 
 NS_PER_S = 1_000_000_000
@@ -59,9 +65,27 @@ def vector_values(message: Vector3Stamped) -> Tuple[float, float, float]:
     return (message.vector.x, message.vector.z, message.vector.y)
 
 
+def _vector_run(message: Vector3Stamped, values: Sequence[float]) -> None:
+    message.vector.x, message.vector.y, message.vector.z = values
+
+
+def _float64_run(message: Float64, values: Sequence[float]) -> None:
+    message.data = values[0]
+
+
+def _joint_run(field: str) -> Callable:
+    def setter(message: JointState, values: Sequence[float]) -> None:
+        setattr(message, field, array.array('d', values))
+    return setter
+
+
 class SampleOutputs:
     """
     The publishers of one crane's output samples.
+
+    Samples are published as serialized bytes made in batches (:mod:`.sim_wire`), or as
+    messages if the middleware's serialization is not the CDR expected (never seen: a
+    warning says so).
 
     :param node: the node that owns the publishers (relative names)
     :param physics_rate: Hz, for the stamps
@@ -88,10 +112,24 @@ class SampleOutputs:
         self._joint.name = list(joint_names)
         self._clock = ClockMsg()
         self.samples = 0
+        try:
+            self._wire = (CdrBatch(Float64(), [_float64_run], [1], ''),
+                          CdrBatch(Vector3Stamped(), [_vector_run], [3]))
+            self._joint_wire = self._joint_batch(joint_names)
+        except WireError as exc:
+            node.get_logger().warning(f'publishing messages, not serialized samples: {exc}')
+            self._wire = self._joint_wire = None
+
+    @staticmethod
+    def _joint_batch(names: Sequence[str]) -> CdrBatch:
+        return CdrBatch(JointState(name=list(names)),
+                        [_joint_run(f) for f in ('position', 'velocity', 'effort')], [3, 3, 3])
 
     def set_joint_names(self, names: Sequence[str]) -> None:
         """Use ``names`` in the JointState messages from now on."""
         self._joint.name = list(names)
+        if self._wire is not None:
+            self._joint_wire = self._joint_batch(names)
 
     def stamp(self, step: int) -> TimeMsg:
         """Return the simulated time of ``step`` as a message."""
@@ -100,15 +138,40 @@ class SampleOutputs:
     def publish(self, steps: Sequence[int], states: np.ndarray, volts: np.ndarray,
                 forces: np.ndarray) -> None:
         """Publish the samples of ``steps``: states (n, 9), pot volts (n, 3), forces (n, 3)."""
+        if not len(steps):
+            return
+        if self._clock_publisher is not None:
+            self._clock.clock = self.stamp(steps[-1])
+            self._clock_publisher.publish(self._clock)
+        if self._wire is None:
+            self._publish_messages(steps, states, volts, forces)
+        else:
+            self._publish_serialized(steps, states, volts, forces)
+        self.samples += len(steps)
+
+    def _publish_serialized(self, steps, states, volts, forces) -> None:
+        ns = [round(step * self._ns_per_step) for step in steps]
+        float_wire, vector_wire = self._wire
+        axes = [float_wire.split(float_wire.pack(ns, volts[:, k:k + 1]))
+                for k in range(len(self._pot_publishers))]
+        pots = vector_wire.split(vector_wire.pack(ns, volts[:, (0, 2, 1)]))
+        joints = self._joint_wire.split(self._joint_wire.pack(
+            ns, states[:, 0::3], states[:, 1::3], forces))
+        publishers = self._pot_publishers
+        pots_publisher, joint_publisher = self._pots_publisher, self._joint_publisher
+        for i, (pot, joint) in enumerate(zip(pots, joints)):
+            for publisher, axis in zip(publishers, axes):
+                publisher.publish(axis[i])
+            pots_publisher.publish(pot)
+            joint_publisher.publish(joint)
+
+    def _publish_messages(self, steps, states, volts, forces) -> None:
         rows = zip(steps, volts.tolist(), states[:, 0::3].tolist(), states[:, 1::3].tolist(),
                    forces.tolist())
         pots, joint = self._pots, self._joint
         axis_pots = list(zip(self._pot_messages, self._pot_publishers))
         for step, pot, position, velocity, effort in rows:
             stamp = self.stamp(step)
-            if self._clock_publisher is not None:
-                self._clock.clock = stamp
-                self._clock_publisher.publish(self._clock)
             for (message, publisher), value in zip(axis_pots, pot):
                 message.data = value
                 publisher.publish(message)
@@ -120,7 +183,6 @@ class SampleOutputs:
             joint.velocity = array.array('d', velocity)
             joint.effort = array.array('d', effort)
             self._joint_publisher.publish(joint)
-        self.samples += len(steps)
 
     def publish_applied(self, changes: Sequence[Tuple[int, Sequence[float]]]) -> None:
         """Publish each change of the applied input: (step, (U1, U2, U3))."""
