@@ -44,6 +44,7 @@ setup(
         'console_scripts': [
             'sim_node = transelevator_ros.nodes.sim_node:main',
             'validator_node = transelevator_ros.nodes.validator_node:main',
+            'fleet_node = transelevator_ros.nodes.fleet_node:main',
             'transelevator = transelevator_ros.tools.cli:main',
         ],
     },

@@ -230,6 +230,22 @@ class Simulation:
         self.last_command_step = [None if s is None else min(s, step)
                                   for s in self.last_command_step]
 
+    def skip_to(self, step: int) -> None:
+        """
+        Move the clock on to ``step`` without running the physics; the state stays as it is.
+
+        For a crane of a fleet resumed after a pause: the fleet's time went on, this crane's
+        physics did not.  Queued commands due in the skipped steps apply at ``step`` (counted
+        late), and so does the watchdog.
+        """
+        step = int(step)
+        if step <= self.step:
+            return
+        self.late_commands += sum(1 for due, _, _ in self._queue if due < step)
+        self.step = step
+        self._latest_immediate = max(self._latest_immediate, step)
+        self._apply_due()
+
     def next_command_step(self) -> Optional[int]:
         """Step of the earliest queued command, or None."""
         return self._queue[0][0] if self._queue else None

@@ -22,13 +22,16 @@ by the watchdog and the axis still moves, after a clamped command, or after a no
 """
 
 from dataclasses import dataclass, field
-from typing import Dict, List
+from typing import Dict, List, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from ..core.model import FREE, HELD_LOWER, HELD_UPPER
 from ..core.params import AXES
-from ..core.simulation import Simulation
+from ..core.simulation import CommandOutcome, Simulation
+
+WARN_THROTTLE = 1.0
+"""s between repeats of the same kind of warning."""
 
 MODE_NAMES = {FREE: 'free', HELD_LOWER: 'held at lower bound', HELD_UPPER: 'held at upper bound'}
 
@@ -47,6 +50,28 @@ class CommandCounters:
         """Forget the state of the last command (at a reset)."""
         self.last_clamped = [False, False, False]
         self.last_invalid = [False, False, False]
+
+    def account(self, outcome: CommandOutcome, given: Sequence[Optional[float]], logger,
+                limits: Sequence[float]) -> None:
+        """Count one command's per-axis values (None: axis not given); warn, throttled."""
+        for k, value in enumerate(given):
+            if value is None:
+                continue
+            self.received[k] += 1
+            self.last_invalid[k] = outcome.ignored[k]
+            self.last_clamped[k] = outcome.clamped[k]
+            if outcome.ignored[k]:
+                self.invalid[k] += 1
+                logger.warning(f'{AXES[k]} axis: ignored a non-finite command ({value!r}); the '
+                               f'last valid one stays ({self.invalid[k]} ignored)',
+                               throttle_duration_sec=WARN_THROTTLE)
+            elif outcome.clamped[k]:
+                self.clamped[k] += 1
+                logger.warning(f'{AXES[k]} axis: {value!r} V clamped to +-{limits[k]!r} V '
+                               f'({self.clamped[k]} clamped)', throttle_duration_sec=WARN_THROTTLE)
+        if outcome.refused:
+            logger.warning('command queue full: command refused',
+                           throttle_duration_sec=WARN_THROTTLE)
 
 
 def _status(name: str, hardware_id: str, level, message: str,

@@ -40,12 +40,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
@@ -54,7 +51,7 @@ from .sim_diagnostics import CommandCounters, diagnostics
 from .sim_outputs import SampleOutputs, vector_values
 from .sim_parameters import (Built, current_values, declare_all, help_text,
                              integers_as_doubles, StartupError, validate)
-from .spinning import EXECUTORS, make_executor, non_ros_arguments, params_files, spin
+from .spinning import EXECUTORS, run
 from ..core.pacing import Pacer, PublishGrid
 from ..core.params import AXES, flat_parameter_names, ParameterError, TranselevatorParams
 from ..core.sensor import PotSensor
@@ -98,7 +95,7 @@ class TranselevatorSimulator(Node):
 
     # --- start -------------------------------------------------------------------------
     def _start(self) -> None:
-        declare_all(self)
+        declare_all(self, self.FOREIGN_PARAMETERS)
         values = current_values(self)
         try:
             built = validate(values)
@@ -122,35 +119,74 @@ class TranselevatorSimulator(Node):
         self._start_wall = time.monotonic()
         self._km = np.array([ax.torque_constant for ax in built.model.params.axes])
         self.outputs = SampleOutputs(self, self._physics_rate, built.names,
-                                     bool(values['publish_clock']),
+                                     bool(values['publish_clock']) and self.OWNS_CLOCK,
                                      bool(values['publish_axis_topics']))
         reliability = str(values['command_reliability'])
         self._subscriptions_ = [
-            self.create_subscription(Float64, f'{axis}/voltage_cmd',
-                                     lambda msg, k=k: self._on_axis_command(k, msg),
-                                     command_qos(reliability))
+            self.create_subscription(Float64, f'{axis}/voltage_cmd', self._locked(
+                lambda msg, k=k: self._on_axis_command(k, msg)), command_qos(reliability))
             for k, axis in enumerate(AXES)]
         self._subscriptions_.append(self.create_subscription(
-            Float64MultiArray, 'voltage_cmd', self._on_command, command_qos(reliability)))
+            Float64MultiArray, 'voltage_cmd', self._locked(self._on_command),
+            command_qos(reliability)))
         self._subscriptions_.append(self.create_subscription(
-            Vector3Stamped, 'voltage_cmd_stamped', self._on_stamped_command,
+            Vector3Stamped, 'voltage_cmd_stamped', self._locked(self._on_stamped_command),
             schedule_qos(reliability)))
-        self._reset_service = self.create_service(Trigger, 'reset', self._on_reset)
-        self._pause_service = self.create_service(SetBool, 'pause', self._on_pause)
+        self._reset_service = self.create_service(Trigger, 'reset',
+                                                  self._locked(self._on_reset))
+        self._pause_service = self.create_service(SetBool, 'pause',
+                                                  self._locked(self._on_pause))
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._tick_timer = None
         self._publish_until(0)
         self._restart_schedule()
-        self._diagnostics_timer = self.create_timer(
-            1.0 / float(values['diagnostics_rate']), self._publish_diagnostics,
-            clock=self._steady)
+        self._start_diagnostics(float(values['diagnostics_rate']))
         self.add_pre_set_parameters_callback(integers_as_doubles(self))
-        self.add_on_set_parameters_callback(self._on_set)
-        self.add_post_set_parameters_callback(self._on_post_set)
+        self.add_on_set_parameters_callback(self._locked(self._on_set))
+        self.add_post_set_parameters_callback(self._locked(self._on_post_set))
+
+    # --- how the node is stepped: its own timers (a crane of a fleet_node overrides these) --
+    OWNS_CLOCK = True
+    """Publish ``/clock`` (if ``publish_clock``); a fleet has one ``/clock`` of its own."""
+    FOREIGN_PARAMETERS = ()
+    """Parameters given to the process for another node (ignored, not unknown)."""
+
+    def _locked(self, callback):
+        """Return ``callback`` as an entry point (one thread here: as it is)."""
+        return callback
+
+    def _start_diagnostics(self, rate: float) -> None:
+        self._diagnostics_timer = self.create_timer(1.0 / rate, self._publish_diagnostics,
+                                                    clock=self._steady)
+
+    def _wake(self) -> None:
+        """Lockstep: keep running towards the horizon after this callback."""
+        self._tick_timer.reset()
+
+    def _rest(self) -> None:
+        """Lockstep: the horizon is reached (or paused): stop ticking."""
+        self._tick_timer.cancel()
+
+    def _resume(self) -> None:
+        """Continue after a pause from the step it froze at."""
+        self._restart_schedule()
+
+    def _refused(self, parameters: List[Parameter]) -> str:
+        """Return why a change of ``parameters`` is refused in this way of running ('' if not)."""
+        del parameters
+        return ''
 
     def describe(self, files: Sequence[str]) -> str:
         """Return the start-up line: which machine runs, how, where, how to stop it."""
+        ns = self.get_namespace().rstrip('/')
+        return (f'{self.summary(files)}. '
+                f'Commands: {ns}/voltage_cmd [U1 U2 U3], {ns}/voltage_cmd_stamped, '
+                f'{ns}/{{x,z,y}}/voltage_cmd; outputs: {ns}/pot_voltages, {ns}/joint_states, '
+                f'{ns}/applied_voltages; services {ns}/reset, {ns}/pause. Stop with Ctrl-C.')
+
+    def summary(self, files: Sequence[str]) -> str:
+        """Return which machine runs (and from which params files) and how it is stepped."""
         params = self.core.model.params
         table1 = TranselevatorParams(payload_mass=params.payload_mass)
         changed = {name: value for name, value in params.to_flat().items()
@@ -161,12 +197,8 @@ class TranselevatorSimulator(Node):
         source = f' (from {", ".join(files)})' if files else ''
         mode = ('lockstep (advancing as commands allow)' if self._lockstep else
                 'as fast as possible' if self._factor == 0.0 else f'{self._factor:g} x real time')
-        ns = self.get_namespace().rstrip('/')
         return (f'simulating {machine}{source}: {self._physics_rate:g} Hz physics, '
-                f'{self._physics_rate / self.grid.ratio:g} Hz samples, {mode}. '
-                f'Commands: {ns}/voltage_cmd [U1 U2 U3], {ns}/voltage_cmd_stamped, '
-                f'{ns}/{{x,z,y}}/voltage_cmd; outputs: {ns}/pot_voltages, {ns}/joint_states, '
-                f'{ns}/applied_voltages; services {ns}/reset, {ns}/pause. Stop with Ctrl-C.')
+                f'{self._physics_rate / self.grid.ratio:g} Hz samples, {mode}')
 
     # --- parameters ----------------------------------------------------------------------
     def _on_set(self, parameters: List[Parameter]) -> SetParametersResult:
@@ -174,6 +206,9 @@ class TranselevatorSimulator(Node):
         for parameter in parameters:
             if parameter.name in values:
                 values[parameter.name] = parameter.value
+        reason = self._refused(parameters)
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
         try:
             built = validate(values)
             if any(p.name in MODEL_SETTINGS for p in parameters):
@@ -262,22 +297,29 @@ class TranselevatorSimulator(Node):
         target = self.pacer.due_step(now)
         backlog = target - self.core.step
         if backlog > self._max_lag_steps:
-            dropped = backlog - self._max_lag_steps
-            self._slips += 1
-            self._slipped_steps += dropped
             reached = self.core.step + self._max_lag_steps
-            self._publish_until(reached)
-            self.core.advance_to(reached)
-            self.core.rebase(reached)
+            self._slip_to(reached, backlog - self._max_lag_steps)
             self.pacer.anchor(reached, now)  # the step reached is due now: time slips
-            self.get_logger().warning(
-                f'cannot keep up: dropped {dropped / self._physics_rate:.3f} s of simulated '
-                f'time (total {self._slipped_steps / self._physics_rate:.3f} s in '
-                f'{self._slips} slips)', throttle_duration_sec=WARN_THROTTLE)
             return
+        self._paced_to(target)
+
+    def _paced_to(self, target: int) -> None:
+        """Paced modes: publish what is due up to ``target`` (counting a late tick)."""
         if self.grid.next_step + self.grid.ratio < target:
             self._late_ticks += 1
         self._publish_until(target)
+
+    def _slip_to(self, reached: int, dropped: int) -> None:
+        """Paced modes: run to ``reached`` and drop ``dropped`` steps of backlog beyond it."""
+        self._slips += 1
+        self._slipped_steps += dropped
+        self._publish_until(reached)
+        self.core.advance_to(reached)
+        self.core.rebase(reached)
+        self.get_logger().warning(
+            f'cannot keep up: dropped {dropped / self._physics_rate:.3f} s of simulated '
+            f'time (total {self._slipped_steps / self._physics_rate:.3f} s in '
+            f'{self._slips} slips)', throttle_duration_sec=WARN_THROTTLE)
 
     def _fast_tick(self) -> None:
         if self._paused:
@@ -294,14 +336,14 @@ class TranselevatorSimulator(Node):
             if not self._publish_until(self._horizon, BATCH):
                 self.core.advance_to(self._horizon)
         if self._paused or self.core.step >= self._horizon:
-            self._tick_timer.cancel()
+            self._rest()
 
     def _extend_horizon(self, step: int) -> None:
         if step > self._horizon:
             self._horizon = step
             self._lockstep_tick()
             if self.core.step < self._horizon and not self._paused:
-                self._tick_timer.reset()
+                self._wake()
 
     # --- inputs --------------------------------------------------------------------------
     def _immediate_step(self) -> int:
@@ -312,26 +354,7 @@ class TranselevatorSimulator(Node):
         return step
 
     def _account(self, outcome: CommandOutcome, given: Sequence[Optional[float]]) -> None:
-        for k, value in enumerate(given):
-            if value is None:
-                continue
-            self.counters.received[k] += 1
-            self.counters.last_invalid[k] = outcome.ignored[k]
-            self.counters.last_clamped[k] = outcome.clamped[k]
-            if outcome.ignored[k]:
-                self.counters.invalid[k] += 1
-                self.get_logger().warning(
-                    f'{AXES[k]} axis: ignored a non-finite command ({value!r}); the last valid '
-                    f'one stays ({self.counters.invalid[k]} ignored)',
-                    throttle_duration_sec=WARN_THROTTLE)
-            elif outcome.clamped[k]:
-                self.counters.clamped[k] += 1
-                self.get_logger().warning(
-                    f'{AXES[k]} axis: {value!r} V clamped to +-{self.core.limits[k]!r} V '
-                    f'({self.counters.clamped[k]} clamped)', throttle_duration_sec=WARN_THROTTLE)
-        if outcome.refused:
-            self.get_logger().warning('command queue full: command refused',
-                                      throttle_duration_sec=WARN_THROTTLE)
+        self.counters.account(outcome, given, self.get_logger(), self.core.limits)
 
     def _on_axis_command(self, axis: int, message: Float64) -> None:
         given: List[Optional[float]] = [None, None, None]
@@ -391,7 +414,7 @@ class TranselevatorSimulator(Node):
             response.message = f'paused at simulated time {self.core.time:.6f} s'
         elif not request.data and self._paused:
             self._paused = False
-            self._restart_schedule()
+            self._resume()
             if self._lockstep:
                 self._lockstep_tick()
             response.message = f'resumed at simulated time {self.core.time:.6f} s'
@@ -442,42 +465,11 @@ def usage() -> str:
 
 def main(args=None) -> int:
     """Run sim_node until SIGINT/SIGTERM (status 0); status 1 if it cannot start, 2 bad usage."""
-    argv = sys.argv if args is None else args
-    own = non_ros_arguments(args, sys.argv)
-    if any(a in ('-h', '--help') for a in own):
-        print(usage())
-        return 0
-    executor_kind = 'single'
-    if own:
-        if len(own) == 2 and own[0] == '--executor' and own[1] in EXECUTORS:
-            executor_kind = own[1]
-        else:
-            print(f'sim_node: unknown arguments {own}\n{usage()}', file=sys.stderr)
-            return 2
-    logger = rclpy.logging.get_logger(SIM_NODE_NAME)
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
-    except Exception as exc:  # noqa: B902  rcl reports a malformed --params-file here as an
-        # RCLError, which rclpy exports under no public name (only rclpy.impl internals)
-        detail = ' '.join(str(exc).split())
-        print(f'[FATAL] [{SIM_NODE_NAME}]: cannot start: {detail}', file=sys.stderr)
-        return 1
-    node = None
-    status = 0
-    try:
+    def build(files: Sequence[str]):
         node = TranselevatorSimulator()
-        node.get_logger().info(node.describe(params_files(argv)))
-        spin([node], make_executor(executor_kind))
-    except StartupError as exc:
-        logger.fatal(f'cannot start: {exc}')
-        status = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+        node.get_logger().info(node.describe(files))
+        return [node], None, None
+    return run('sim_node', SIM_NODE_NAME, usage, args, build)
 
 
 if __name__ == '__main__':

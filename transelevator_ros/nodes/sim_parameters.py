@@ -29,7 +29,7 @@ are generated from the same source.  Everything here uses rclpy's public API:
 """
 
 import math
-from typing import Dict, List, NamedTuple
+from typing import Dict, List, NamedTuple, Sequence
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
@@ -138,12 +138,17 @@ def coerce(name: str, default, given):
     raise StartupError(f'parameter {name} must be a {expected}, got {got} {given!r}')
 
 
-def declare_all(node: Node) -> None:
+def declare_all(node: Node, foreign: Sequence[str] = ()) -> None:
     """
     Declare every parameter on ``node`` (created with automatic declaration of overrides).
 
+    :param foreign: names given to the process for another node (the fleet's own settings,
+        which ``-p`` or a ``/**`` section hands to every node): undeclared, not unknown
     :raises StartupError: an unknown parameter given at start, or a value of the wrong type
     """
+    for name in foreign:
+        if node.has_parameter(name):
+            node.undeclare_parameter(name)
     given = {name: node.get_parameter(name).value
              for name in node.list_parameters([], 0).names}
     table = parameter_table()

@@ -12,13 +12,18 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Executors and the spin loop shared by the package's node executables."""
+"""Executors, the spin loop and the ``main`` shared by the package's node executables."""
 
-from typing import Iterable, List, Optional, Sequence
+import sys
+from typing import Callable, Iterable, List, Optional, Sequence
 
+import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
+
+from .sim_parameters import StartupError
 
 EXECUTORS = ('single', 'events')
 """Executors a node's ``main`` can spin: ``single`` (SingleThreadedExecutor, the default) or
@@ -75,3 +80,58 @@ def params_files(args: Sequence[str]) -> List[str]:
         elif inside and arg == '--params-file' and i + 1 < len(args):
             files.append(args[i + 1])
     return files
+
+
+def run(program: str, logger_name: str, usage: Callable[[], str], args, build: Callable,
+        executor_kind: str = 'single') -> int:
+    """
+    Run a node executable until SIGINT/SIGTERM: status 0; 1 if it cannot start; 2 bad usage.
+
+    Own options: ``-h/--help`` and ``--executor {single,events}`` (default ``executor_kind``).
+    :param build: ``build(params_files) -> (nodes, start, stop)``, called after
+        ``rclpy.init``; may raise :class:`StartupError`; ``start()`` (or None) runs before
+        spinning, ``stop()`` (or None) after, before the nodes are destroyed
+    """
+    argv = sys.argv if args is None else args
+    try:
+        own = non_ros_arguments(args, sys.argv)
+    except Exception as exc:  # noqa: B902  an RCLError (below): the ROS arguments are parsed
+        return _fatal(logger_name, exc)
+    if any(a in ('-h', '--help') for a in own):
+        print(usage())
+        return 0
+    if own:
+        if len(own) == 2 and own[0] == '--executor' and own[1] in EXECUTORS:
+            executor_kind = own[1]
+        else:
+            print(f'{program}: unknown arguments {own}\n{usage()}', file=sys.stderr)
+            return 2
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
+    except Exception as exc:  # noqa: B902  rcl reports a malformed --params-file here as an
+        # RCLError, which rclpy exports under no public name (only rclpy.impl internals)
+        return _fatal(logger_name, exc)
+    nodes, stop, status = [], None, 0
+    try:
+        nodes, start, stop = build(params_files(argv))
+        if start is not None:
+            start()
+        spin(nodes, make_executor(executor_kind))
+    except StartupError as exc:
+        rclpy.logging.get_logger(logger_name).fatal(f'cannot start: {exc}')
+        status = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if stop is not None:
+            stop()
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+def _fatal(logger_name: str, exc: Exception) -> int:
+    detail = ' '.join(str(exc).split())
+    print(f'[FATAL] [{logger_name}]: cannot start: {detail}', file=sys.stderr)
+    return 1
