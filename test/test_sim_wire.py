@@ -12,7 +12,12 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Samples serialized in batches are the messages rclpy would have serialized, field for field."""
+"""
+Samples serialized in batches are the messages rclpy would have serialized, field for field.
+
+Rows drawn: 1 to 30, so both ways of packing (struct up to SMALL_BATCH rows, numpy beyond) are
+exercised.
+"""
 
 import array
 
@@ -43,8 +48,8 @@ def test_joint_states_come_out_as_rclpy_builds_them(values, stamps, names):
         batch = SampleOutputs._joint_batch(names)
     except WireError:
         pytest.skip('a name happens to contain a sentinel')  # never seen; the node falls back
-    messages = [deserialize_message(b, JointState) for b in batch.split(
-        batch.pack(ns, rows[:, 0:3], rows[:, 3:6], rows[:, 6:9]))]
+    messages = [deserialize_message(b, JointState)
+                for b in batch.messages(ns, rows[:, 0:3], rows[:, 3:6], rows[:, 6:9])]
     for message, row, stamp in zip(messages, rows, ns):
         expected = JointState(name=list(names), position=array.array('d', row[0:3]),
                               velocity=array.array('d', row[3:6]),
@@ -61,12 +66,12 @@ def test_vectors_and_float64s_come_out_as_rclpy_builds_them(values, stamp):
     ns = [stamp] * len(rows)
     vectors = CdrBatch(Vector3Stamped(), [_vector_run], [3])
     floats = CdrBatch(Float64(), [_float64_run], [1], '')
-    for blob, row in zip(vectors.split(vectors.pack(ns, rows)), rows):
+    for blob, row in zip(vectors.messages(ns, rows), rows):
         message = deserialize_message(blob, Vector3Stamped)
         assert (message.vector.x, message.vector.y, message.vector.z) == tuple(row)
         stamped = (message.header.stamp.sec, message.header.stamp.nanosec)
         assert stamped == divmod(stamp, NS_PER_S)
-    for blob, row in zip(floats.split(floats.pack(ns, rows[:, :1])), rows):
+    for blob, row in zip(floats.messages(ns, rows[:, :1]), rows):
         assert deserialize_message(blob, Float64).data == row[0]
 
 

@@ -152,11 +152,10 @@ class SampleOutputs:
     def _publish_serialized(self, steps, states, volts, forces) -> None:
         ns = [round(step * self._ns_per_step) for step in steps]
         float_wire, vector_wire = self._wire
-        axes = [float_wire.split(float_wire.pack(ns, volts[:, k:k + 1]))
+        axes = [float_wire.messages(ns, volts[:, k:k + 1])
                 for k in range(len(self._pot_publishers))]
-        pots = vector_wire.split(vector_wire.pack(ns, volts[:, (0, 2, 1)]))
-        joints = self._joint_wire.split(self._joint_wire.pack(
-            ns, states[:, 0::3], states[:, 1::3], forces))
+        pots = vector_wire.messages(ns, volts[:, (0, 2, 1)])
+        joints = self._joint_wire.messages(ns, states[:, 0::3], states[:, 1::3], forces)
         publishers = self._pot_publishers
         pots_publisher, joint_publisher = self._pots_publisher, self._joint_publisher
         for i, (pot, joint) in enumerate(zip(pots, joints)):

@@ -36,6 +36,9 @@ from rclpy.serialization import deserialize_message, serialize_message
 NS_PER_S = 1_000_000_000
 SENTINEL_SEC = 0x1A2B3C4D
 SENTINEL_NANOSEC = 0x2C3D4E5F
+SMALL_BATCH = 8
+"""Rows up to which :meth:`CdrBatch.messages` packs with struct rather than numpy."""
+STAMP = struct.Struct('<iI')
 
 
 class WireError(RuntimeError):
@@ -98,6 +101,13 @@ class CdrBatch:
         fields['itemsize'] = len(template)
         self._dtype = np.dtype(fields)
         self._template = np.frombuffer(template, np.uint8)
+        self._template_bytes = template
+        self._stamp_at = fields['offsets'][0] if time is not None else None
+        if time is not None and fields['offsets'][1] != self._stamp_at + 4:
+            raise WireError('sec and nanosec are not adjacent in the serialized message')
+        first_run = 2 if time is not None else 0
+        self._runs_at = [(struct.Struct(f'<{length}d'), offset) for length, offset in
+                         zip(lengths, fields['offsets'][first_run:])]
         self.size = len(template)
         self._check(lengths)
 
@@ -107,6 +117,27 @@ class CdrBatch:
         if self._stamp == 'clock':
             return message.clock
         return None
+
+    def messages(self, nanoseconds: Sequence[int], *columns: np.ndarray) -> List[bytes]:
+        """
+        Return one serialized message per row (as :meth:`pack` then :meth:`split`).
+
+        A few rows are packed one by one with :mod:`struct` (a numpy call costs more than a
+        message), many with :meth:`pack`.
+        """
+        count = len(nanoseconds) if self._stamp else len(columns[0])
+        if count > SMALL_BATCH:
+            return self.split(self.pack(nanoseconds, *columns))
+        rows = [column.tolist() for column in columns]
+        out = []
+        for i in range(count):
+            buffer = bytearray(self._template_bytes)
+            if self._stamp_at is not None:
+                STAMP.pack_into(buffer, self._stamp_at, *divmod(int(nanoseconds[i]), NS_PER_S))
+            for (layout, offset), values in zip(self._runs_at, rows):
+                layout.pack_into(buffer, offset, *values[i])
+            out.append(bytes(buffer))
+        return out
 
     def pack(self, nanoseconds: Sequence[int], *columns: np.ndarray) -> bytes:
         """
@@ -136,12 +167,12 @@ class CdrBatch:
         rng = np.random.default_rng(1)
         columns = [rng.standard_normal((1, length)) for length in lengths]
         ns = 1_234_567_890_123
-        got = deserialize_message(self.pack([ns], *columns), self._type)
         expected = deserialize_message(self._original, self._type)
         time = self._stamp_of(expected)
         if time is not None:
             time.sec, time.nanosec = divmod(ns, NS_PER_S)
         for setter, column in zip(self._runs, columns):
             setter(expected, column[0].tolist())
-        if got != expected:
-            raise WireError(f'a {self._type.__name__} did not survive serialization')
+        for blob in (self.pack([ns], *columns), self.messages([ns], *columns)[0]):
+            if deserialize_message(blob, self._type) != expected:
+                raise WireError(f'a {self._type.__name__} did not survive serialization')
