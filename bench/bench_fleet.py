@@ -30,13 +30,17 @@ system, % of one core) and per crane, resident memory (sum), and for up to 8 cra
 over the fleet, from their ``joint_states`` received here (reliable, KEEP_ALL): the publish
 rate error (samples per wall second against 50 Hz), the simulated-time rate error (stamp
 span over arrival span, minus 1), the drift (median of stamp minus arrival time in the last
-second minus that of the first), and missed samples (gaps in the stamps).  The worst crane
-is reported.  The listener's own lag shows in the drift; its cost is not counted.
+second minus that of the first), and missed samples (gaps in the stamps); and from the same
+cranes' own /diagnostics (simulated time against their own monotonic clock, immune to this
+listener's lag): the simulated-time error and the slips.  The worst crane is reported.  The
+listener takes the samples raw (the stamp read from the bytes) to lag as little as it can;
+its lag still shows in the drift on a loaded machine.
 """
 
 import argparse
 import os
 from pathlib import Path
+import struct
 import subprocess
 import sys
 import time
@@ -46,6 +50,8 @@ from bench_common import cpu_seconds, isolate, ROOT, spread, start_node, stop
 PHYSICS_RATE = 1000.0
 PUBLISH_RATE = 50.0
 WARMUP = 3.0
+STAMP = struct.Struct('<iI')
+"""header.stamp of a serialized JointState: after the 4-byte CDR encapsulation header."""
 COMMON = ('-p', f'physics_rate:={PHYSICS_RATE}', '-p', f'publish_rate:={PUBLISH_RATE}',
           '-p', 'command_timeout:=0.0', '-p', 'real_time_factor:=1.0')
 
@@ -78,10 +84,11 @@ def commander_child(count: int, rate: float) -> int:
 
 
 class Listener:
-    """Receives the sampled cranes' joint_states with arrival times."""
+    """Receives the sampled cranes' joint_states (raw, stamp read) and their /diagnostics."""
 
     def __init__(self, cranes):
         import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.experimental import EventsExecutor
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
@@ -91,18 +98,31 @@ class Listener:
         rclpy.init()
         self.node = Node('bench_fleet_listener')
         self.samples = {k: [] for k in cranes}
+        self.diagnostics = {f'/aisle{k}/transelevator_sim: simulation': [] for k in cranes}
         for k in cranes:
             self.node.create_subscription(JointState, f'/aisle{k}/joint_states',
-                                          self._recorder(self.samples[k]), lossless_qos())
+                                          self._recorder(self.samples[k]), lossless_qos(),
+                                          raw=True)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                      lossless_qos())
         self.executor = EventsExecutor()
         self.executor.add_node(self.node)
 
     @staticmethod
     def _recorder(samples):
-        def record(message):
-            stamp = message.header.stamp
-            samples.append((time.monotonic_ns(), stamp.sec * 1_000_000_000 + stamp.nanosec))
+        def record(data):
+            sec, nanosec = STAMP.unpack_from(data, 4)
+            samples.append((time.monotonic_ns(), sec * 1_000_000_000 + nanosec))
         return record
+
+    def _on_diagnostics(self, message):
+        for status in message.status:
+            series = self.diagnostics.get(status.name)
+            if series is not None:
+                values = {kv.key: kv.value for kv in status.values}
+                series.append((float(values['wall time since start [s]']),
+                               float(values['simulated time [s]']),
+                               int(values['slips (backlog dropped)'])))
 
     def spin_for(self, seconds: float) -> None:
         """Spin for ``seconds`` of wall time."""
@@ -119,8 +139,18 @@ class Listener:
 
     def clear(self) -> None:
         """Forget what was received."""
-        for samples in self.samples.values():
-            samples.clear()
+        for series in [*self.samples.values(), *self.diagnostics.values()]:
+            series.clear()
+
+    def sim_side(self):
+        """Worst simulated-time error (%) and slips from the cranes' own /diagnostics."""
+        errors, slips = [], 0
+        for series in self.diagnostics.values():
+            if len(series) >= 2:
+                (w0, s0, k0), (w1, s1, k1) = series[0], series[-1]
+                errors.append(((s1 - s0) / (w1 - w0) - 1.0) * 100.0)
+                slips += k1 - k0
+        return (max(errors, key=abs) if errors else float('nan')), slips
 
     def close(self) -> None:
         """Shut the listener down."""
@@ -181,6 +211,7 @@ def run_config(kind, count, duration, commands, executor):
         cpu = (sum(cpu_seconds(c) for c in children) - cpu0) / wall * 100.0
         rss = sum(c.memory_info().rss for c in children) / 2 ** 20
         per_crane = [crane_metrics(s) for s in listener.samples.values()]
+        sim_error, slips = listener.sim_side()
     finally:
         if commander is not None:
             stop(commander)
@@ -188,7 +219,8 @@ def run_config(kind, count, duration, commands, executor):
         statuses = [stop(p) for p in processes]
     worst = {key: max((m[key] for m in per_crane), key=abs) for key in per_crane[0]}
     return {'cpu': cpu, 'cpu_per_crane': cpu / count, 'rss': rss, 'rss_per_crane': rss / count,
-            'startup': startup, 'statuses': sorted(set(statuses)), **worst}
+            'startup': startup, 'sim_error': sim_error, 'slips': slips,
+            'statuses': sorted(set(statuses)), **worst}
 
 
 def main(argv=None) -> int:
@@ -220,8 +252,9 @@ def main(argv=None) -> int:
                       f"per crane), RSS {row['rss']:7.0f} MB ({row['rss_per_crane']:.1f} per "
                       f"crane), rate error {row['rate_error']:+.3f} %, sim-time error "
                       f"{row['time_error']:+.3f} %, drift {row['drift_ms']:+.2f} ms, missed "
-                      f"{row['missed']}, first samples after {row['startup']:.1f} s, exit "
-                      f"{row['statuses']}", flush=True)
+                      f"{row['missed']}; own diagnostics: sim-time error "
+                      f"{row['sim_error']:+.4f} %, slips {row['slips']}; first samples after "
+                      f"{row['startup']:.1f} s, exit {row['statuses']}", flush=True)
     print('\nsummary (median [min, max] over repeats):')
     for (commands, kind, count), rows in results.items():
         line = (f'  {kind:8s} N={count:3d} commands {commands:g} Hz: CPU/crane '
@@ -231,9 +264,9 @@ def main(argv=None) -> int:
                 f'{spread(r["drift_ms"] for r in rows)} ms')
         other = results.get((commands, 'fleet' if kind == 'separate' else 'separate', count))
         if kind == 'fleet' and other:
-            line += (f'; separate processes use x{spread(o["cpu"] / r["cpu"] for o, r in zip(other, rows))}'
-                     f' the CPU and x{spread(o["rss"] / r["rss"] for o, r in zip(other, rows))}'
-                     ' the memory')
+            cpu = spread(o['cpu'] / r['cpu'] for o, r in zip(other, rows))
+            rss = spread(o['rss'] / r['rss'] for o, r in zip(other, rows))
+            line += f'; separate processes use x{cpu} the CPU and x{rss} the memory'
         print(line)
     for (commands, kind, count), rows in results.items():
         if kind == 'fleet' and count >= 100:
