@@ -79,7 +79,10 @@ def commander_child(count: int, rate: float) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        rclpy.try_shutdown()
+        try:
+            rclpy.try_shutdown()
+        except Exception:  # noqa: B902  the SIGINT handler may have shut it down meanwhile
+            pass
     return 0
 
 
@@ -261,7 +264,8 @@ def main(argv=None) -> int:
                 f'{spread(r["cpu_per_crane"] for r in rows)} %, RSS '
                 f'{spread(r["rss"] for r in rows)} MB, worst rate error '
                 f'{spread(r["rate_error"] for r in rows)} %, drift '
-                f'{spread(r["drift_ms"] for r in rows)} ms')
+                f'{spread(r["drift_ms"] for r in rows)} ms, own sim-time error '
+                f'{spread(r["sim_error"] for r in rows)} %, slips {[r["slips"] for r in rows]}')
         other = results.get((commands, 'fleet' if kind == 'separate' else 'separate', count))
         if kind == 'fleet' and other:
             cpu = spread(o['cpu'] / r['cpu'] for o, r in zip(other, rows))

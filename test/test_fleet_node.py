@@ -147,6 +147,12 @@ def test_a_crane_of_a_fleet_publishes_what_a_lone_sim_node_does_for_the_same_sch
     assert stamps == sorted(stamps) and stamps[-1] == END, 'one /clock: the time all reached'
 
 
+FLOOD_SECONDS = 6.0
+MAX_LAG = 2.0
+"""s: a slip (backlog beyond it) means the stepping stalled that long.  With the stepping on an
+executor timer a flood stalls it for seconds (this test then fails); a process the machine
+freezes for a moment (seen here: up to 1.3 s on a loaded machine) must not fail it."""
+
 FLOOD = textwrap.dedent("""
     import sys, time
     import rclpy
@@ -182,7 +188,8 @@ def test_a_command_flood_on_one_crane_leaves_the_others_publishing_every_sample(
     from transelevator_ros.nodes.qos import lossless_qos
 
     fleet = node_process('fleet_node', '-p', 'cranes:=3', '-p', 'publish_rate:=50.0',
-                         '-p', 'command_timeout:=0.0', '-p', 'diagnostics_rate:=4.0')
+                         '-p', 'command_timeout:=0.0', '-p', 'diagnostics_rate:=4.0',
+                         '-p', f'max_lag:={MAX_LAG}')
     flood = None
     try:
         with ros_context() as context:
@@ -199,7 +206,7 @@ def test_a_command_flood_on_one_crane_leaves_the_others_publishing_every_sample(
             diagnostics = []
             node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 100)
             assert spin_until(executor, lambda: all(joints.values()), TIMEOUT)
-            flood = subprocess.Popen([sys.executable, '-c', FLOOD, '4.0'], env=dict(
+            flood = subprocess.Popen([sys.executable, '-c', FLOOD, str(FLOOD_SECONDS)], env=dict(
                 os.environ, PYTHONPATH=os.pathsep.join(sys.path)), stdout=subprocess.PIPE,
                 text=True)
             assert spin_until(executor, lambda: flood.poll() is not None, TIMEOUT)
@@ -229,7 +236,7 @@ def test_a_command_flood_on_one_crane_leaves_the_others_publishing_every_sample(
             latest[status.name] = {kv.key: kv.value for kv in status.values}
     for k in (1, 2, 3):
         values = latest[f'/aisle{k}/transelevator_sim: simulation']
-        assert values['slips (backlog dropped)'] == '0', f'aisle{k} never fell 1 s behind'
+        assert values['slips (backlog dropped)'] == '0', f'aisle{k} never fell behind'
     received = int(latest['/aisle1/transelevator_sim: axis x']['commands received'])
     assert received > 50, 'the flood reached aisle1 (the newest commands of each burst)'
     assert int(latest['/aisle2/transelevator_sim: axis x']['commands received']) == 0
