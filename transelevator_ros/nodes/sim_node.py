@@ -64,8 +64,9 @@ MAX_TIMER_RATE = 1000.0
 TICK_BUDGET = 0.02
 """s of wall time one fast-mode or lockstep tick may compute before it yields."""
 
-BATCH = 25
-"""Fast mode and lockstep: samples computed by one run of the physics and published."""
+BATCH = 100
+"""Fast mode and lockstep: samples computed by one run of the physics and published (100:
+measured here 1.7-2x the speed of 25 without listeners; 1 s of simulated time at 100 Hz)."""
 
 FAST_TICK_PERIOD = 0.0005
 """s: period of the fast-mode timer (the executor serves commands and services between)."""
