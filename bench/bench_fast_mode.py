@@ -20,7 +20,8 @@ Benchmark of sim_node as fast as it goes: simulated s per wall s, and messages l
 sim_node runs as a child process (physics 1 kHz, publish 100 Hz of simulated time,
 ``publish_axis_topics: false``), once from this tree and once from the baseline commit
 (``git archive``, same run, same load), with this process as the listener, a plain rclpy
-node on an EventsExecutor (``--receiver single`` for the SingleThreadedExecutor):
+node on an EventsExecutor (``--receiver single`` for the SingleThreadedExecutor; ``--raw``:
+its lossless subscriptions take serialized bytes, as a recorder does, and read the stamp):
 
 - ``none``: no output subscribed (only /diagnostics, which gives the speed);
 - ``joint``: ``joint_states`` with ``lossless_qos()`` (RELIABLE, KEEP_ALL);
@@ -37,6 +38,7 @@ that did not arrive within 10 s, per lossless topic.  CPU: the sim process.
 """
 
 import argparse
+import struct
 import sys
 import time
 
@@ -46,6 +48,7 @@ PUBLISH_RATE = 100.0
 WINDOW = 1.0
 """s of simulated time the lockstep driver keeps ahead of the last sample received."""
 VOLTAGES = (6.0, 8.0, 3.0)
+STAMP = struct.Struct('<iI')
 
 
 def seconds(stamp) -> float:
@@ -56,7 +59,7 @@ def seconds(stamp) -> float:
 class Listener:
     """The measuring node: lossless subscriptions, diagnostics, pause client, lockstep driver."""
 
-    def __init__(self, case: str, receiver: str, lockstep: bool):
+    def __init__(self, case: str, receiver: str, lockstep: bool, raw: bool = False):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import Vector3Stamped
@@ -79,7 +82,8 @@ class Listener:
                             (Vector3Stamped, 'applied_voltages')]}[case]
         for kind, topic in lossless:
             self.stamps[topic] = []
-            self.node.create_subscription(kind, topic, self._recorder(topic), lossless_qos())
+            self.node.create_subscription(kind, topic, self._recorder(topic, raw),
+                                          lossless_qos(), raw=raw)
         if case == 'all':
             self.node.create_subscription(Clock, '/clock', lambda m: None, QoSProfile(
                 depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
@@ -97,8 +101,13 @@ class Listener:
         self.executor = make_executor(receiver)
         self.executor.add_node(self.node)
 
-    def _recorder(self, topic):
+    def _recorder(self, topic, raw):
         stamps = self.stamps[topic]
+        if raw:
+            def record(data):  # serialized: the stamp follows the 4-byte CDR header
+                sec, nanosec = STAMP.unpack_from(data, 4)
+                stamps.append(sec + nanosec * 1e-9)
+            return record
         return lambda message: stamps.append(seconds(message.header.stamp))
 
     def _on_diagnostics(self, message):
@@ -147,7 +156,7 @@ def lost(stamps, last: float) -> int:
     return sum(1 for k in range(min(got), round(last * PUBLISH_RATE) + 1) if k not in got)
 
 
-def run_case(tree, case, mode, duration, receiver):
+def run_case(tree, case, mode, duration, receiver, raw=False):
     """Run one sim process against one listener; return speed, CPU, losses."""
     import psutil
 
@@ -158,7 +167,7 @@ def run_case(tree, case, mode, duration, receiver):
               '-p', 'publish_axis_topics:=false', '-p', 'command_timeout:=0.0',
               '-p', 'lockstep:=true' if lockstep else 'real_time_factor:=0.0']
     process = start_node('sim_node', params, tree=tree)
-    listener = Listener(case, receiver, lockstep)
+    listener = Listener(case, receiver, lockstep, raw)
     try:
         if lockstep:
             ok = listener.spin_until(lambda: listener.commands.get_subscription_count() > 0
@@ -204,6 +213,8 @@ def main(argv=None) -> int:
     parser.add_argument('--modes', nargs='+', default=['fast', 'lockstep'],
                         choices=['fast', 'lockstep'])
     parser.add_argument('--receiver', choices=['events', 'single'], default='events')
+    parser.add_argument('--raw', action='store_true',
+                        help='the listener takes the lossless topics as serialized bytes')
     args = parser.parse_args(argv)
     isolate()
     sys.path.insert(0, str(ROOT))
@@ -217,7 +228,7 @@ def main(argv=None) -> int:
                 if mode == 'lockstep' and case == 'none':
                     continue
                 for label, tree in trees:
-                    row = run_case(tree, case, mode, args.duration, args.receiver)
+                    row = run_case(tree, case, mode, args.duration, args.receiver, args.raw)
                     results.setdefault((mode, case, label), []).append(row)
                     print(f'[{repeat + 1}/{args.repeats}] {mode:8s} {case:5s} {label:15s}: '
                           f"{row['speed']:7.1f} sim s/wall s, CPU {row['cpu']:5.1f} %, "

@@ -128,6 +128,11 @@ def test_a_fleet_refuses_cranes_that_disagree_on_its_time_and_impossible_setting
                   overrides=[Parameter('initial_position', value=[0.0, 0.0, 5.0])])
         with pytest.raises(StartupError, match=r"namespace '/bad-name1'"):
             Fleet(context=context, cranes=1, prefix='bad-name')
+        nested = Fleet(context=context, cranes=2, prefix='/warehouse/aisle/')
+        names = [crane.get_fully_qualified_name() for crane in nested.cranes]
+        nested.destroy()
+        assert names == ['/warehouse/aisle1/transelevator_sim',
+                         '/warehouse/aisle2/transelevator_sim']
 
 
 def test_skipping_steps_keeps_the_state_and_applies_what_fell_due_at_the_new_step():

@@ -241,3 +241,25 @@ def test_a_command_flood_on_one_crane_leaves_the_others_publishing_every_sample(
     assert received > 50, 'the flood reached aisle1 (the newest commands of each burst)'
     assert int(latest['/aisle2/transelevator_sim: axis x']['commands received']) == 0
     assert 'Traceback' not in err
+
+
+def test_fleet_node_says_how_to_use_it_and_refuses_what_cannot_work(tmp_path):
+    usage = subprocess.run([sys.executable, '-m', 'transelevator_ros.nodes.fleet_node',
+                            '--help'], capture_output=True, text=True, timeout=TIMEOUT)
+    assert usage.returncode == 0 and 'cranes = 4' in usage.stdout
+    assert 'namespace_prefix' in usage.stdout and 'x.mass' in usage.stdout
+    path = tmp_path / 'aisles.yaml'
+    path.write_text('/aisle2/transelevator_sim:\n  ros__parameters:\n    physics_rate: 500.0\n',
+                    encoding='utf-8')
+    for ros_args, message in ((('--params-file', str(path)), 'physics_rate must be the same'),
+                              (('-r', '__ns:=/x'), 'use -p namespace_prefix')):
+        process = node_process('fleet_node', '-p', 'cranes:=2', *ros_args)
+        try:
+            out, err = process.communicate(timeout=TIMEOUT)
+        finally:
+            if process.poll() is None:
+                process.kill()
+        status = process.returncode
+        lines = [line for line in (out + err).splitlines() if line.strip()]
+        assert status == 1 and len(lines) == 1, lines
+        assert 'cannot start' in lines[0] and message in lines[0]

@@ -298,12 +298,16 @@ def usage() -> str:
 
 
 def main(args=None) -> int:
-    """Run fleet_node until SIGINT/SIGTERM (status 0); 1 if it cannot start, 2 bad usage."""
+    """Run fleet_node until SIGINT/SIGTERM (0); 1: cannot start or stepping failed; 2: usage."""
+    fleets = []
+
     def build(files: Sequence[str]):
         fleet = Fleet()
+        fleets.append(fleet)
         fleet.node.get_logger().info(fleet.describe(files))
         return fleet.nodes, fleet.start, fleet.stop
-    return run('fleet_node', FLEET_NODE_NAME, usage, args, build, executor_kind='events')
+    status = run('fleet_node', FLEET_NODE_NAME, usage, args, build, executor_kind='events')
+    return 1 if any(fleet.error is not None for fleet in fleets) else status
 
 
 if __name__ == '__main__':
