@@ -20,9 +20,10 @@ The validator when its peers or its own process fail (issue 6, validator side).
   keeps everything received until then.
 - The validator is killed with SIGKILL mid-recording.  What rosbags guarantees then, tested
   here: nothing on close (there is no close), so the bag directory has no metadata.yaml and
-  the MCAP file no summary/footer, and rosbags refuses to open either.  The validator ends
-  the MCAP chunk every second, so the chunks on disk hold everything up to at most ~1 s
-  before the kill, and ``recover_bag`` rebuilds a readable bag from them.
+  the MCAP file no summary/footer, and rosbags refuses to open either.  The validator writes
+  MCAP chunks of 32 KiB straight to the OS, so the chunks on disk hold everything but the
+  last chunk (about 1 s of a 100 Hz simulator) before the kill, and ``recover_bag``
+  (mcap's StreamReader) rebuilds a readable bag from them.
 """
 
 import signal
@@ -35,8 +36,8 @@ from rosbags.rosbag2.errors import ReaderError
 from test_validator_node import (Output, read_bag, read_report, record_through_a_restart,
                                  start_sim)
 
+from transelevator_ros.core.bagio import BagError, recover_bag
 from transelevator_ros.core.reference import load_reference, ReferenceDataError
-from transelevator_ros.nodes.validator_node import recover_bag
 
 CLOCKED_SIM = ('-p', 'publish_clock:=true', '-p', 'real_time_factor:=1.0',
                '-p', 'publish_rate:=100.0')
@@ -97,11 +98,11 @@ def test_after_sigkill_rosbags_refuses_the_bag_and_recover_bag_rebuilds_it(tmp_p
 
 def test_recover_bag_refuses_what_is_not_an_mcap_recording(tmp_path):
     (tmp_path / 'empty').mkdir()
-    with pytest.raises(ValueError, match='no .mcap file to recover'):
+    with pytest.raises(BagError, match='no .mcap file to recover'):
         recover_bag(tmp_path / 'empty', tmp_path / 'out1')
     (tmp_path / 'text.mcap').write_text('hello')
-    with pytest.raises(ValueError, match='not an MCAP file'):
+    with pytest.raises(BagError, match='not an MCAP file'):
         recover_bag(tmp_path / 'text.mcap', tmp_path / 'out2')
     (tmp_path / 'head.mcap').write_bytes(b'\x89MCAP0\r\n\x01' + bytes(8))
-    with pytest.raises(ValueError, match='no complete chunk'):
+    with pytest.raises(BagError, match='no complete chunk'):
         recover_bag(tmp_path / 'head.mcap', tmp_path / 'out3')

@@ -26,7 +26,10 @@ takes too.  Two behaviours differ from a lone sim_node, because the fleet has on
   changed at run time (refused with the reason);
 - ``pause: false`` resumes the crane at the fleet's time, from the state it was paused in
   (the steps in between are skipped, not simulated; the publish grid restarts there, as at
-  a reset).  A lockstep fleet has no common time: there a crane resumes where it paused.
+  a reset).  A lockstep fleet has no common time: there a crane resumes where it paused;
+- ``publish_markers`` defaults to false (:data:`OFF_IN_A_FLEET`): a MarkerArray costs 0.4 ms
+  to build, so 100 cranes at 10 Hz would spend 40 % of a core on pictures nobody looks at.
+  Given at start (``-p``, a params file) or set at run time, it works as in sim_node.
 """
 
 import threading
@@ -42,6 +45,9 @@ FLEET_WIDE = ('physics_rate', 'real_time_factor', 'lockstep', 'publish_clock', '
 
 FLEET_PARAMETERS = ('cranes', 'namespace_prefix')
 """The fleet node's own parameters (``-p`` hands them to every node of the process)."""
+
+OFF_IN_A_FLEET = {'publish_markers': False}
+"""Defaults that differ in a fleet, unless given at start."""
 
 
 class FleetCrane(TranselevatorSimulator):
@@ -67,6 +73,12 @@ class FleetCrane(TranselevatorSimulator):
         return self.get_parameter(name).value
 
     # --- the hooks of TranselevatorSimulator -----------------------------------------------
+    def _start(self) -> None:
+        for name, value in OFF_IN_A_FLEET.items():
+            if not self.has_parameter(name):  # not given at start: declared as a given value
+                self.declare_parameter(name, value)
+        super()._start()
+
     def _locked(self, callback):
         lock = self.lock
 

@@ -13,26 +13,29 @@
 # limitations under the License.
 
 """
-Offline simulator: the same machine as sim_node without a ROS graph, writing a trajectory.
+Offline simulator: the same machine as sim_node without a ROS graph, writing the trajectory.
 
 Usage: ``transelevator simulate --voltages 14 10 4 --duration 5 --output run.csv`` (the
 paper's experiment is the default input), or ``--inputs FILE.csv`` with columns
 ``t,U1,U2,U3`` whose rows hold until the next row's time.  The actuator's voltage limit and
 the sensor's noise and ADC are those of the params file (sim_node's parameters) unless given
-on the command line, so that ``simulate`` and ``sim_node`` are one machine.  Malformed input
-exits with status 2 and one line.
+on the command line, so that ``simulate`` and ``sim_node`` are one machine.  The output's
+suffix picks the format (:mod:`transelevator_ros.tools.output_formats`); without
+``--output``, CSV goes to stdout.  Malformed input exits with status 2 and one line, and
+nothing is written.
 """
 
 import argparse
-import io
 import math
 import sys
-from typing import NamedTuple, Optional, Sequence, TextIO
+from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 
+from .output_formats import (FORMATS, OUTPUT_COLUMNS, output_format, OutputError, write_csv,
+                             write_output)
 from ..core.discrete import DiscreteModel
-from ..core.files import atomic_write, read_time_table
+from ..core.files import read_time_table
 from ..core.model import ModelError, TranselevatorModel
 from ..core.pacing import PublishGrid
 from ..core.paper import EXPERIMENT_INPUTS as PAPER_INPUT_VOLTAGES
@@ -41,8 +44,7 @@ from ..core.settings import ConfigError, load_params_file, SIM_SETTINGS
 from ..core.simulation import (check_voltage_limit, clamp_voltages, DEFAULT_VOLTAGE_LIMIT,
                                SimulationError)
 
-OUTPUT_COLUMNS = ('t', 'U1', 'U2', 'U3', 'X1', 'X2', 'X3', 'X4', 'X5', 'X6', 'X7', 'X8', 'X9',
-                  'Y1', 'Y2', 'Y3')
+__all__ = ['OUTPUT_COLUMNS', 'main', 'run', 'write_csv']
 INPUT_COLUMNS = ('t', 'U1', 'U2', 'U3')
 TIME_TOLERANCE = 1e-9
 """Fraction of a step by which a schedule time may miss a step time and still count on it."""
@@ -159,28 +161,15 @@ def machine_from(flat, args) -> Machine:
                    int(pick(args.adc_bits, 'adc_bits')), int(pick(args.seed, 'seed')))
 
 
-def write_csv(result: Run, stream: TextIO) -> None:
-    """Write ``result`` as CSV with :data:`OUTPUT_COLUMNS`, floats to round-trip (%.17g)."""
-    table = np.column_stack((result.times, result.inputs, result.states, result.outputs))
-    stream.write(','.join(OUTPUT_COLUMNS) + '\n')
-    block = 4096
-    for start in range(0, table.shape[0], block):
-        buffer = io.StringIO()
-        np.savetxt(buffer, table[start:start + block], fmt='%.17g', delimiter=',')
-        stream.write(buffer.getvalue())
-
-
-def write_csv_atomically(result: Run, path: str) -> None:
-    """Write the CSV to ``path`` through a temporary file: complete or not at all."""
-    atomic_write(path, lambda stream: write_csv(result, stream))
-
-
 def build_parser() -> argparse.ArgumentParser:
     """Command-line parser of ``simulate``."""
     parser = argparse.ArgumentParser(
         prog='transelevator simulate',
         description='Offline transelevator simulator (Rubio et al. 2014): writes '
-        't,U1..U3,X1..X9,Y1..Y3 as CSV, one row per step.')
+        't,U1..U3,X1..X9,Y1..Y3, one row per step, in the format of the --output suffix.',
+        epilog='output formats, chosen by the --output suffix:\n' + '\n'.join(
+            f'  {suffix or "(none)":<7} {text}' for suffix, text in FORMATS.items()),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     source = parser.add_mutually_exclusive_group()
     source.add_argument('--voltages', nargs=3, type=float, metavar=('U1', 'U2', 'U3'),
                         help="constant voltages, V (default: the paper's 14 10 4)")
@@ -204,7 +193,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--output-rate', type=float, metavar='HZ',
                         help="one row every 1/HZ s (sim_node's publish_rate grid and noise "
                         'draws); default: every step')
-    parser.add_argument('--output', metavar='FILE.csv', help='output CSV (default stdout)')
+    parser.add_argument('--output', metavar='PATH',
+                        help='FILE.csv, FILE.npz, FILE.mcap or a new DIRECTORY (rosbag2 bag); '
+                        'default: CSV on stdout')
     return parser
 
 
@@ -223,13 +214,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             schedule = read_input_schedule(args.inputs)
         else:
             schedule = constant_schedule(args.voltages or PAPER_INPUT_VOLTAGES)
+        if args.output:
+            output_format(args.output)   # a bad path fails before the run
         result = run(model, schedule, args.duration, dt, position, machine_from(flat, args),
                      args.output_rate)
         if args.output:
-            write_csv_atomically(result, args.output)
+            write_output(args.output, result, model)
         else:
-            write_csv(result, sys.stdout)
-    except (InputError, ConfigError, ModelError) as exc:
+            write_csv(result, sys.stdout.buffer)
+            sys.stdout.flush()
+    except (InputError, ConfigError, ModelError, OutputError) as exc:
         parser.exit(2, f'simulate: error: {exc}\n')
     except BrokenPipeError:
         sys.stderr.close()
