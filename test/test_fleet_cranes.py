@@ -77,6 +77,8 @@ def test_each_crane_answers_only_its_own_commands_services_and_parameters(fleet)
     limits = {k: list(p.get_parameters(executor, ['voltage_limit'])[0].double_array_value)
               for k, p in probes.items()}
     assert limits == {1: [24.0] * 3, 2: [24.0] * 3, 3: [5.0] * 3}
+    markers = probes[2].get_parameters(executor, ['publish_markers'])[0].bool_value
+    assert markers is False, 'no markers in a fleet unless asked'
     refused = probes[1].set_parameters(executor, [Parameter('real_time_factor', value=1.0)])
     assert not refused.results[0].successful and 'fleet' in refused.results[0].reason
     assert probes[2].reset(executor).success
