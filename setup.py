@@ -54,6 +54,7 @@ setup(
             'observer_node = transelevator_ros.nodes.observer_node:main',
             'controller_node = transelevator_ros.nodes.controller_node:main',
             'storage_cycle = transelevator_ros.nodes.storage_cycle:main',
+            'fleet_node = transelevator_ros.nodes.fleet_node:main',
             'transelevator = transelevator_ros.tools.cli:main',
         ],
         # the pytest plugin (fixtures transelevator_sim, transelevator_sim_factory, ros_domain):
