@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from ros_helpers import ros_context, SimProbe, spin_until
+from ros_helpers import ros_context, spin_until
+from sim_probe import SimProbe
 
 from transelevator_ros.core.model import TranselevatorModel
 from transelevator_ros.core.params import TranselevatorParams
