@@ -13,7 +13,7 @@
 # limitations under the License.
 
 r"""
-Vectorised runs of one axis under any per-step input: block recursions between stop events.
+Runs of one axis under any per-step input: block recursions, restarts by superposition.
 
 Pure numpy.  Between events an axis in one mode follows the exact recursion
 ``x[k+1] = Phi x[k] + gamma u[k] + f`` (3 states, scalar input; ``Phi, gamma, f`` the rows
@@ -25,15 +25,23 @@ recursion with ``Phi^n0`` and are solved the same way one level up, and so on.  
 arithmetic is that of the step-by-step recursion regrouped (sums of at most ``n0`` or 16
 products per level), so the results agree with it to rounding.
 
-:class:`AxisRunner` runs one axis over a run of inputs in windows: each window is computed in
-the axis's current mode, its first sample where the mode would change (a position on or past
-a bound moving outward, or a held axis whose net force turned inward) is redone exactly by
-:class:`~transelevator_ros.core.stop_events.AxisStops`, and the next window starts there.
-Windows double while no event occurs; after one, the next window is twice the distance to
-it (rounded up to whole blocks), so little is computed in vain.
+:class:`ModeRuns` restarts a mode from any state at any step with one product: the
+recursion is linear, so from ``x_s`` at step ``s``
+``x[s + j] = y[s + j] + Phi^j (x_s - y[s])``, with ``y`` a reference run of the mode (from
+the state at a step ``start <= s``, continued as if no event came), computed by one block
+recursion per :data:`SPAN` steps at most and shared by every stretch of the mode inside it,
+and ``Phi^j`` from a table built once.
+
+:class:`AxisRunner` runs one axis over a run of inputs.  Where events are sparse, in
+windows: each computed in the axis's current mode; its first sample where the mode would
+change (a position on or past a bound moving outward, or a held axis whose net force turned
+inward) is redone exactly by :class:`~transelevator_ros.core.stop_events.AxisStops`, and the
+next window starts there; windows double while no event occurs.  Where events are dense (an
+axis chattering on a stop), step by step in Python floats, events included, until
+:data:`SCALAR_RUN` steps pass without one.
 """
 
-from typing import Callable, Dict, List
+from typing import Callable, Dict, List, Tuple
 
 import numpy as np
 
@@ -46,6 +54,21 @@ FIRST_BLOCK = 32
 NEXT_BLOCK = 16
 """Blocks of the level below per block at every further level."""
 
+SPAN = 4096
+"""Longest reference run of a mode computed at once (steps; 4 s at 1 kHz)."""
+
+MIN_WINDOW = 256
+"""Shortest window (a product over 256 steps costs about what one over 32 does)."""
+
+DENSE_GAP = 16
+"""An event this few steps into a window starts a step-by-step burst."""
+
+SCALAR_RUN = 8
+"""Steps without an event after which a step-by-step burst hands over to windows."""
+
+BURST = 64
+"""Longest step-by-step burst (steps written at once; a dense run takes several)."""
+
 
 def _powers(matrix: np.ndarray, count: int) -> np.ndarray:
     """Return ``matrix^j`` for j = 0..count as an array (count + 1, 3, 3)."""
@@ -54,6 +77,23 @@ def _powers(matrix: np.ndarray, count: int) -> np.ndarray:
     for j in range(1, count + 1):
         out[j] = matrix @ out[j - 1]
     return out
+
+
+def _power_table(phi: np.ndarray, count: int) -> np.ndarray:
+    """
+    Return ``T`` (3, 3 count) with ``(d @ T[:, :3 n]).reshape(n, 3)[j - 1] = Phi^j d``.
+
+    The powers come by doubling: ``Phi^(m + j) = Phi^j Phi^m``.
+    """
+    powers = np.empty((count + 1, 3, 3))
+    powers[0] = np.eye(3)
+    powers[1] = phi
+    filled = 1
+    while filled < count:
+        extra = min(filled, count - filled)
+        powers[filled + 1:filled + 1 + extra] = powers[1:extra + 1] @ powers[filled]
+        filled += extra
+    return np.ascontiguousarray(powers[1:].transpose(2, 0, 1)).reshape(3, 3 * count)
 
 
 def _toeplitz(blocks: np.ndarray) -> np.ndarray:
@@ -127,9 +167,59 @@ class BlockRecursion:
         return self._run(0, np.asarray(x0, dtype=float), np.asarray(inputs, dtype=float))
 
 
+class ModeRuns:
+    """
+    States of one axis in one mode from any state at any step of a run: one product each.
+
+    Keeps a reference run of the mode (from the state at some step, continued as if no
+    event came, :data:`SPAN` steps at most); a stretch from another state at a later step
+    is the reference plus the free response ``Phi^j (x_s - y[s])``.
+
+    :param step_map: the mode's 5x5 (or 3x5) step map on ``[x, u, 1]``
+    :param span: longest reference run (the positions it reaches past a stop grow with it,
+        and their rounding in the sum)
+    """
+
+    def __init__(self, step_map: np.ndarray, span: int):
+        self.recursion = BlockRecursion(step_map)
+        self.span = max(int(span), 1)
+        self._powers = _power_table(np.array(step_map[:3, :3], dtype=float), self.span)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the reference run (before a new run of inputs)."""
+        self._start = 0
+        self._reference = np.zeros((1, 3))
+
+    def states(self, inputs: np.ndarray, step: int, x, count: int, out: np.ndarray) -> int:
+        """
+        Write the states after steps ``step .. step + n - 1`` from ``x`` into ``out[:n]``.
+
+        :param inputs: the run's (N,) inputs (the same array since the last :meth:`reset`)
+        :param x: (q, v, i) before ``step``
+        :returns: n: ``count``, or fewer where the reference run ends
+        """
+        offset = step - self._start
+        if not 0 <= offset < self._reference.shape[0] - 1:
+            steps = min(self.span, inputs.shape[0] - step)
+            reference = np.empty((steps + 1, 3))
+            reference[0] = x
+            reference[1:] = self.recursion.states(reference[0], inputs[step:step + steps])
+            self._start, self._reference, offset = step, reference, 0
+        count = min(count, self._reference.shape[0] - 1 - offset)
+        y0, y1, y2 = self._reference[offset].tolist()
+        d = (x[0] - y0, x[1] - y1, x[2] - y2)
+        if d == (0.0, 0.0, 0.0):   # on the reference run
+            out[:count] = self._reference[offset + 1:offset + 1 + count]
+        else:
+            np.add(self._reference[offset + 1:offset + 1 + count],
+                   np.dot(d, self._powers[:, :3 * count]).reshape(count, 3), out=out[:count])
+        return count
+
+
 class AxisRunner:
     """
-    One axis over a run of per-step inputs: block recursions between exactly located events.
+    One axis over a run of per-step inputs: exact runs between exactly located events.
 
     :param stops: the axis's stops and event solver
     :param step_map: ``mode -> `` exact 5x5 step map over dt
@@ -140,72 +230,142 @@ class AxisRunner:
         self.stops = stops
         self.step_map = step_map
         self.window = max(int(window), 1)
-        self._recursions: Dict[int, BlockRecursion] = {}
+        self._runs: Dict[int, ModeRuns] = {}
+        self._rows: Dict[int, Tuple[float, ...]] = {}
         self.event_steps = 0
         """Number of steps this axis took through the event solver (for benchmarks)."""
 
-    def recursion(self, mode: int) -> BlockRecursion:
-        """Block recursion of ``mode`` (built on first use)."""
-        if mode not in self._recursions:
-            self._recursions[mode] = BlockRecursion(self.step_map(mode))
-        return self._recursions[mode]
+    def mode_runs(self, mode: int) -> ModeRuns:
+        """Return the runs of ``mode`` (built on first use; equal stops share theirs)."""
+        if mode not in self._runs:
+            step_map = self.step_map(mode)
+            other = self._runs.get(-mode) if mode != FREE else None   # the other stop
+            if other is None or not np.array_equal(self.step_map(-mode), step_map):
+                other = ModeRuns(step_map, min(self.window, SPAN))
+            self._runs[mode] = other
+        return self._runs[mode]
+
+    def _scalar_rows(self, mode: int) -> Tuple[float, ...]:
+        """Return the 15 entries of the step map's state rows as Python floats (cached)."""
+        if mode not in self._rows:
+            rows = np.asarray(self.step_map(mode), dtype=float)[:3, :5]
+            self._rows[mode] = tuple(rows.ravel().tolist())
+        return self._rows[mode]
 
     def first_event(self, states: np.ndarray, mode: int) -> int:
-        """Index of the first sample of ``states`` (n, 3) where ``mode`` no longer holds."""
+        """Return the first sample of ``states`` (n, 3) where ``mode`` no longer holds."""
         stops = self.stops
-        if mode == FREE:
-            q = states[:, 0]
-            if q.min() > stops.lower and q.max() < stops.upper:
-                return states.shape[0]
-            v = states[:, 1]
-            bad = (q < stops.lower) | (q > stops.upper) | (
-                (q == stops.lower) & (v < 0.0)) | ((q == stops.upper) & (v > 0.0))
-        else:
+        count = states.shape[0]
+        if mode != FREE:
             i = states[:, 2]
             bad = i > stops.balance if mode == HELD_LOWER else i < stops.balance
-        if not bad.any():
-            return states.shape[0]
-        return int(bad.argmax())
+            first = int(bad.argmax())
+            return first if bad[first] else count
+        lower, upper = stops.lower, stops.upper
+        start = 0
+        while start < count:
+            q = states[start:, 0]
+            reached = (q <= lower) | (q >= upper)
+            first = start + int(reached.argmax())
+            if not reached[first - start]:
+                break
+            # an event unless on a bound and not moving outward
+            q, v = states[first, :2].tolist()
+            if not ((q == lower and v >= 0.0) or (q == upper and v <= 0.0)):
+                return first
+            start = first + 1
+        return count
 
-    def run(self, x0: np.ndarray, inputs: np.ndarray, out: np.ndarray) -> np.ndarray:
+    def run(self, x0, inputs: np.ndarray, out: np.ndarray) -> np.ndarray:
         """
         Write the states after each step into ``out`` (N, 3); return the last state.
 
         :param x0: (q, v, i) at the start, inside the travel
         :param inputs: (N,) voltages, ``inputs[k]`` held over step k
         """
+        for runs in self._runs.values():
+            runs.reset()
         steps = inputs.shape[0]
-        stops = self.stops
-        q, v, i = float(x0[0]), float(x0[1]), float(x0[2])
+        q, v, i = (float(c) for c in x0)
         done = 0
-        window = self.window
+        window = min(MIN_WINDOW, self.window)
+        dense = steps <= SCALAR_RUN
         while done < steps:
-            mode, q, v = stops.mode(q, v, i)
-            count = min(window, steps - done)
-            states = self.recursion(mode).states(np.array((q, v, i)),
-                                                 inputs[done:done + count])
-            first = self.first_event(states, mode)
-            out[done:done + first] = states[:first]
-            if first == count:
-                q, v, i = states[-1].tolist()
-                done += count
-                window = min(2 * window, self.window)
-                continue
-            if first > 0:
-                q, v, i = states[first - 1].tolist()
-            q, v, i = stops.step(q, v, i, float(inputs[done + first]), stops.dt)
-            self.event_steps += 1
-            out[done + first] = (q, v, i)
-            done += first + 1
-            # the next event is likely about as far: a window of twice that, at least 32
-            window = min(self.window, max(FIRST_BLOCK, 2 * FIRST_BLOCK * (first // FIRST_BLOCK
-                                                                          + 1)))
+            if dense:
+                done, (q, v, i), dense = self._burst(q, v, i, inputs, done, out)
+                window = min(MIN_WINDOW, self.window)
+            else:
+                done, (q, v, i), window, dense = self._window(q, v, i, inputs, done, window,
+                                                              out)
         return np.array((q, v, i))
+
+    def _window(self, q: float, v: float, i: float, inputs: np.ndarray, done: int,
+                window: int, out: np.ndarray):
+        """Run one window from ``done``; return (steps done, state, next window, dense)."""
+        stops = self.stops
+        mode, q, v = stops.mode(q, v, i)
+        count = self.mode_runs(mode).states(inputs, done, (q, v, i),
+                                            min(window, inputs.shape[0] - done), out[done:])
+        first = self.first_event(out[done:done + count], mode)
+        if first == count:
+            return (done + count, out[done + count - 1].tolist(), min(2 * window, self.window),
+                    False)
+        if first:
+            q, v, i = out[done + first - 1].tolist()
+        q, v, i = stops.step(q, v, i, float(inputs[done + first]), stops.dt)
+        self.event_steps += 1
+        out[done + first] = (q, v, i)
+        # the next event is likely about as far: a window of twice that
+        window = min(self.window, max(MIN_WINDOW, 2 * first))
+        return done + first + 1, (q, v, i), window, first < DENSE_GAP
+
+    def _burst(self, q: float, v: float, i: float, inputs: np.ndarray, done: int,
+               out: np.ndarray):
+        """
+        Step one by one in Python floats from step ``done``, events included.
+
+        Ends after :data:`SCALAR_RUN` steps without an event, or :data:`BURST` steps;
+        returns (steps done, state, events still dense).
+        """
+        stops = self.stops
+        lower, upper, balance, dt = stops.lower, stops.upper, stops.balance, stops.dt
+        rows = []
+        quiet = 0
+        mode, q, v = stops.mode(q, v, i)
+        a0, a1, a2, a3, a4, b0, b1, b2, b3, b4, c0, c1, c2, c3, c4 = self._scalar_rows(mode)
+        for u in inputs[done:done + BURST].tolist():
+            if quiet == SCALAR_RUN:
+                break
+            if mode == FREE:
+                nq = a0 * q + a1 * v + a2 * i + a3 * u + a4
+                nv = b0 * q + b1 * v + b2 * i + b3 * u + b4
+                i_next = c0 * q + c1 * v + c2 * i + c3 * u + c4
+                # as first_event: inside the travel, or on a bound not moving outward
+                ok = (lower < nq < upper or (nq == lower and nv >= 0.0)
+                      or (nq == upper and nv <= 0.0))
+            else:   # held: q and v stay, the current is first order (c0 = c1 = c4 = 0)
+                nq, nv, i_next = q, v, c2 * i + c3 * u
+                ok = i_next <= balance if mode == HELD_LOWER else i_next >= balance
+            if ok:
+                q, v, i = nq, nv, i_next
+                quiet += 1
+                rows.append((q, v, i))
+                continue
+            q, v, i = stops.step(q, v, i, u, dt)
+            self.event_steps += 1
+            quiet = 0
+            rows.append((q, v, i))
+            mode, q, v = stops.mode(q, v, i)
+            a0, a1, a2, a3, a4, b0, b1, b2, b3, b4, c0, c1, c2, c3, c4 = self._scalar_rows(
+                mode)
+        out[done:done + len(rows)] = rows
+        return done + len(rows), (q, v, i), quiet < SCALAR_RUN
 
 
 def run_axes(runners: List[AxisRunner], x0: np.ndarray, inputs: np.ndarray,
              out: np.ndarray) -> None:
     """Run every axis of ``x0`` (9,) under ``inputs`` (N, 3) into ``out`` (N, 9)."""
+    states = np.empty((inputs.shape[0], 3))   # contiguous: products write whole blocks
     for k, runner in enumerate(runners):
-        runner.run(x0[3 * k:3 * k + 3], np.ascontiguousarray(inputs[:, k]),
-                   out[:, 3 * k:3 * k + 3])
+        runner.run(x0[3 * k:3 * k + 3], np.ascontiguousarray(inputs[:, k]), states)
+        out[:, 3 * k:3 * k + 3] = states

@@ -48,7 +48,8 @@ class DiscreteModel:
     (A is block diagonal): each is run on its own by
     :class:`~transelevator_ros.core.axis_runs.AxisRunner`, whose block recursions compute
     thousands of steps per few matrix products whatever the input does (constant, changing
-    every few steps or every step).
+    every few steps or every step), restarted after an event by superposition; where events
+    are dense (an axis chattering on a stop) it steps one by one.
 
     End stops (0 <= q <= qmax, inelastic): an axis whose position is at a bound is held there
     with zero velocity while its net force ``km*i - m*g_axis`` points outward (or is zero); its

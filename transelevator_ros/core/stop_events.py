@@ -319,6 +319,10 @@ class AxisStops:
                 remaining = 0.0
                 break
             bound = self.lower if end[0] < self.lower else self.upper
+            if q == bound and v == 0.0:
+                # at rest on the stop, its force inward, yet outside at the end: stopped
+                # again at once, every time (the budget below would be spent in zero time)
+                break
             tau, hit = self.motion.stop_time(q, v, i, u, bound, remaining, end[0])
             q, v, i = bound, 0.0, hit[2]  # inelastic stop: velocity lost at the bound
             remaining -= tau
