@@ -53,7 +53,10 @@ def test_the_bag_holds_every_message_the_simulator_published_and_survives_sigint
             # both recorders in the graph before the simulator starts
             assert watcher.wait(lambda w: w.subscribers('/pot_voltages') >= 2, 60.0)
             simulator = start_sim('-p', 'publish_rate:=200.0')
-            assert watcher.wait(lambda w: len(w.stamps) > 600, 120.0)
+            # each recorder matches the new publisher in its own time (a sample published
+            # before that is not delivered to it, VOLATILE): run long enough that the later
+            # one still has seconds of samples
+            assert watcher.wait(lambda w: len(w.stamps) > 1200, 180.0)
             assert stop_process(simulator)[0] == 0
             assert watcher.wait_quiet()
         finally:
@@ -69,9 +72,12 @@ def test_the_bag_holds_every_message_the_simulator_published_and_survives_sigint
     assert stamps[-1] == watcher.stamps[-1], "it got the simulator's last sample"
     assert stamps == sorted(set(stamps)), 'in order, each once'
     assert all(b - a == NS_PER_S // 200 for a, b in zip(stamps, stamps[1:])), 'no gap'
+    assert len(stamps) >= 400, 'the validator matched the simulator seconds late'
+    published_since = [s for s in watcher.stamps if s >= stamps[0]]
+    assert stamps == published_since, 'every sample from its first on'
     for topic in ('/pot_voltages', '/joint_states', '/x/pot_voltage'):
         entry = report['messages'][topic]
-        assert counts[topic] == entry['received'] >= len(watcher.stamps) - 1
+        assert counts[topic] == entry['received'] >= len(published_since) - 1
     assert report['messages']['/pot_voltages']['lost'] == 0
     assert report['rmse_y'] is not None  # what was recorded is still scored
 
