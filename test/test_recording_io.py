@@ -81,6 +81,41 @@ def sim_recording(duration=2.0, every=10):
     return (u_stamps, u[change]), (y_stamps, clean[samples]), (u, clean, samples)
 
 
+def write_validator_bag(path):
+    """
+    Write a bag as the validator's drive records one: an earlier run, two resets, the drive.
+
+    The two resets are at one step (time stopped), each with a sample there and an applied
+    (0, 0, 0); the first reset's sample differs here so that the test sees which one is kept.
+    Log times rise with the order written.  Returns sim_recording()'s truth of the drive.
+    """
+    (us, uv), (ys, yv), truth = sim_recording()
+    reset = int(ys[0])
+    before = np.arange(100, 500) * 10_000_000          # 1 s .. 4.99 s, moving elsewhere
+    messages = [('applied_voltages', before[0], (3.0, -2.0, 1.0))]
+    messages += [('pot_voltages', s, (0.7, 0.8, 0.9)) for s in before]
+    for y0 in ((0.9, 0.9, 0.9), yv[0]):
+        messages += [('applied_voltages', reset, (0.0, 0.0, 0.0)), ('pot_voltages', reset, y0)]
+    drive = [('applied_voltages', s, v) for s, v in zip(us, uv)]
+    drive += [('pot_voltages', s, v) for s, v in zip(ys[1:], yv[1:])]
+    messages += sorted(drive, key=lambda m: m[1])
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connections = {name: writer.add_connection(f'/{name}', VECTOR, typestore=TYPESTORE)
+                       for name in ('applied_voltages', 'pot_voltages')}
+        for k, (name, stamp, values) in enumerate(messages):
+            writer.write(connections[name], 10 ** 18 + k * 1000, vector_message(stamp, values))
+    return truth
+
+
+def test_a_validator_bag_is_read_from_its_last_reset(tmp_path):
+    u, clean, samples = write_validator_bag(tmp_path / 'bag')
+    recording = read_bag(tmp_path / 'bag')
+    assert recording.t0 == pytest.approx(5.0) and recording.dt == pytest.approx(1e-3)
+    np.testing.assert_array_equal(recording.obs_index, samples)
+    np.testing.assert_array_equal(recording.u, u[:samples[-1]])
+    np.testing.assert_array_equal(recording.y, clean[samples])
+
+
 @pytest.mark.parametrize('stamped', [True, False], ids=['vector3stamped', 'float64'])
 def test_a_bag_gives_the_inputs_per_step_and_the_outputs_at_their_steps(tmp_path, stamped):
     (us, uv), (ys, yv), (u, clean, samples) = sim_recording()

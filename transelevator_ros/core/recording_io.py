@@ -139,14 +139,30 @@ def _grid_step(t0: int, stamps: Sequence[np.ndarray], y_stamps: np.ndarray) -> i
     return step
 
 
+def after_last_reset(y_stamps: np.ndarray, y_values: np.ndarray):
+    """
+    Return the output samples from the last reset on (stamps not decreasing, ns).
+
+    sim_node publishes a sample of the reset state at the reset's step, so a reset at the step
+    of a sample already published repeats its stamp (the validator's drive resets twice at one
+    step): the recording that starts at rest with zero current begins at the last repeat.
+    """
+    repeats = np.flatnonzero(np.diff(y_stamps) == 0)
+    if repeats.size == 0:
+        return y_stamps, y_values
+    start = int(repeats[-1]) + 1
+    return y_stamps[start:], y_values[start:]
+
+
 def from_events(u_stamps, u_values, y_stamps, y_values, source: str = 'events',
                 dt: Optional[float] = None) -> Recording:
     """
     Build a recording from input changes (stamp ns, U (3,)) and output samples (stamp ns, Y (3,)).
 
-    The grid starts at the first output sample at or after the first input; its step is the
-    coarsest one holding every stamp (``dt`` overrides), stamps off the grid are rounded.
-    An input applies from its (rounded) step on.
+    The grid starts at the first output sample at or after the first input, and after the last
+    repeated output stamp (a reset, :func:`after_last_reset`); its step is the coarsest one
+    holding every stamp (``dt`` overrides), stamps off the grid are rounded.  An input applies
+    from its (rounded) step on; of inputs stamped at one step the last wins.
     """
     u_stamps = np.asarray(u_stamps, dtype=np.int64)
     y_stamps = np.asarray(y_stamps, dtype=np.int64)
@@ -157,10 +173,11 @@ def from_events(u_stamps, u_values, y_stamps, y_values, source: str = 'events',
     if u_stamps.size == 0 or y_stamps.size == 0:
         raise RecordingError(f'{source}: no {"input" if u_stamps.size == 0 else "output"} '
                              'messages')
-    if np.any(np.diff(y_stamps) <= 0):
-        row = int(np.flatnonzero(np.diff(y_stamps) <= 0)[0]) + 1
+    if np.any(np.diff(y_stamps) < 0):
+        row = int(np.flatnonzero(np.diff(y_stamps) < 0)[0]) + 1
         raise RecordingError(f'{source}: output stamps are not increasing at sample {row} '
                              f'({y_stamps[row - 1]} -> {y_stamps[row]} ns)')
+    y_stamps, y_values = after_last_reset(y_stamps, y_values)
     if np.any(np.diff(u_stamps) < 0):
         row = int(np.flatnonzero(np.diff(u_stamps) < 0)[0]) + 1
         raise RecordingError(f'{source}: input stamps go back at message {row}')
