@@ -14,8 +14,10 @@
 
 """Loading the validator's reference data: the paper's file, CSV series and rosbag2 bags."""
 
+import numpy as np
 import pytest
 from ros_helpers import write_float64_bag
+from test_recording_io import write_validator_bag
 
 from transelevator_ros.core.metrics import NS_PER_S
 from transelevator_ros.core.reference import (
@@ -103,6 +105,19 @@ def test_a_bag_reference_reads_the_named_topics_from_their_earliest_message(tmp_
     assert ref.inputs[0].stamps.tolist() == [j * S // 10 for j in range(5)]
     assert ref.outputs[2].stamps[0] == 5  # sixth topic was written 5 ns after the first
     assert ref.outputs[2].values.tolist() == [5.0, 6.0, 7.0, 8.0, 9.0]
+
+
+def test_a_bag_of_stamped_topics_is_read_on_its_stamps_from_its_last_reset(tmp_path):
+    """The validator's own bag: applied_voltages and pot_voltages, no Float64 commands."""
+    u, clean, samples = write_validator_bag(tmp_path / 'bag')
+    ref = load_reference(str(tmp_path / 'bag'))
+    assert ref.kind == 'bag' and not ref.constant and 'last reset' in ref.sources['stamps']
+    for k in range(3):
+        np.testing.assert_array_equal(ref.outputs[k].stamps, samples * 1_000_000)
+        np.testing.assert_array_equal(ref.outputs[k].values, clean[samples, k])
+        held = [ref.input_at(step * 1_000_000)[k] for step in range(samples[-1])]
+        np.testing.assert_array_equal(held, u[:samples[-1], k])
+    assert ref.end == samples[-1] * 1_000_000
 
 
 def test_a_bag_reference_takes_topic_names_as_given(tmp_path):

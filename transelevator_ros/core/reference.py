@@ -23,10 +23,12 @@ Three sources, chosen by :func:`load_reference`'s ``source``:
 - a CSV file with header ``t,U1,U2,U3,Y1,Y2,Y3`` (t in s, volts; extra columns ignored):
   a time series, zero-order hold between rows, time origin at its first row.  A single row
   is a constant reference.
-- a rosbag2 directory (or ``.mcap`` / ``.db3`` file) read with ``rosbags``: three input and
-  three output topics (names given), each std_msgs/msg/Float64 (any message with a numeric
-  ``data`` field).  Stamps are the bag's log times; the origin is the earliest message on
-  the six topics.
+- a rosbag2 directory (or ``.mcap`` / ``.db3`` file) read with ``rosbags``.  A bag with
+  ``applied_voltages`` and ``pot_voltages`` (Vector3Stamped: sim_node's topics, so the
+  validator's own bag) is read from those on their stamps, from its last reset on
+  (:mod:`.reference_stamped`).  Otherwise three input and three output topics (names given),
+  each std_msgs/msg/Float64 (any message with a numeric ``data`` field); stamps are the
+  bag's log times, the origin is the earliest message on the six topics.
 
 All stamps of a :class:`Reference` are integer nanoseconds from its origin (t = 0).
 """
@@ -39,6 +41,8 @@ import numpy as np
 from . import paper
 from .files import read_time_table
 from .metrics import make_signal, NS_PER_S, Signal, ValidationError, value_at
+from .recording_io import RecordingError
+from .reference_stamped import has_stamped_topics, stamped_signals
 
 PAPER = 'paper'
 CSV_COLUMNS = ('t', 'U1', 'U2', 'U3', 'Y1', 'Y2', 'Y3')
@@ -143,7 +147,9 @@ def load_bag(path, input_topics: Sequence[str] = DEFAULT_INPUT_TOPICS,
     """
     Read a rosbag2 bag recorded on a machine: 3 input and 3 output Float64 topics.
 
-    Topic names may be relative (``x/voltage_cmd`` matches ``/x/voltage_cmd``).
+    Topic names may be relative (``x/voltage_cmd`` matches ``/x/voltage_cmd``).  A bag with
+    sim_node's stamped ``applied_voltages`` and ``pot_voltages`` is read from those instead
+    (header stamps, from its last reset; :mod:`.reference_stamped`).
     :raises ReferenceDataError: not a readable bag, a named topic missing or empty, a topic
         without a numeric ``data`` field
     """
@@ -160,6 +166,8 @@ def load_bag(path, input_topics: Sequence[str] = DEFAULT_INPUT_TOPICS,
     data: Dict[str, Tuple[List[int], List[float]]] = {t: ([], []) for t in topics}
     try:
         with Reader(path) as reader:
+            if has_stamped_topics({c.topic: c.msgtype for c in reader.connections}):
+                return _load_stamped_bag(path)
             available = sorted({c.topic for c in reader.connections})
             missing = [t for t in topics if t not in available]
             if missing:
@@ -192,6 +200,17 @@ def load_bag(path, input_topics: Sequence[str] = DEFAULT_INPUT_TOPICS,
     return Reference(str(path), 'bag', tuple(signals[:3]), tuple(signals[3:]), constant, None,
                      {'file': str(path), 'input_topics': ','.join(topics[:3]),
                       'output_topics': ','.join(topics[3:]), 'stamps': 'bag log time'})
+
+
+def _load_stamped_bag(path: Path) -> Reference:
+    try:
+        inputs, outputs = stamped_signals(path, INPUT_NAMES, OUTPUT_NAMES)
+    except (RecordingError, ValidationError) as exc:
+        raise _error(str(exc)) from None
+    return Reference(str(path), 'bag', inputs, outputs, False, None,
+                     {'file': str(path), 'input_topics': 'applied_voltages',
+                      'output_topics': 'pot_voltages',
+                      'stamps': 'header stamps (simulated time) from the last reset'})
 
 
 def load_reference(source: str, input_topics: Sequence[str] = DEFAULT_INPUT_TOPICS,
