@@ -117,6 +117,7 @@ def test_a_bag_of_stamped_topics_is_read_on_its_stamps_from_its_last_reset(tmp_p
         np.testing.assert_array_equal(ref.outputs[k].values, clean[samples, k])
         held = [ref.input_at(step * 1_000_000)[k] for step in range(samples[-1])]
         np.testing.assert_array_equal(held, u[:samples[-1], k])
+        assert ref.inputs[k].stamps[-1] == ref.outputs[k].stamps[-1] == ref.end
     assert ref.end == samples[-1] * 1_000_000
 
 

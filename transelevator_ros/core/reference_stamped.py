@@ -39,6 +39,9 @@ def stamped_signals(path, input_names: Sequence[str], output_names: Sequence[str
     """
     Return (U1..U3 at their changes, Y1..Y3 at their samples), ns from the bag's last reset.
 
+    The inputs end with the last one held at the last output sample, so that both span the
+    recording (a time-series reference ends the scored window at its end).
+
     The recording is read as ``transelevator identify`` reads it
     (:func:`~transelevator_ros.core.recording_io.read_bag`): header stamps, from the last
     reset (a repeated ``pot_voltages`` stamp) or the first input on, on the step grid that
@@ -50,7 +53,9 @@ def stamped_signals(path, input_names: Sequence[str], output_names: Sequence[str
     step = int(round(recording.dt * 1e9))
     u = recording.u
     change = np.flatnonzero(np.concatenate(([True], np.any(u[1:] != u[:-1], axis=1))))
+    change = np.append(change, recording.steps - 1)   # the last input, held to the end
     u_stamps = change.astype(np.int64) * step
+    u_stamps[-1] = recording.steps * step
     y_stamps = recording.obs_index.astype(np.int64) * step
     inputs = tuple(make_signal(name, u_stamps, u[change, k])
                    for k, name in enumerate(input_names))
