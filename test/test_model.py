@@ -66,6 +66,13 @@ def reference_axis(constants, gravity, q0, schedule, t_end, dt=DT):
     def held(t, s, u):
         return [-resistance / inductance * s[0] + u / inductance]
 
+    # the systems are linear: Radau gets their exact Jacobians (its finite-difference
+    # estimate overflowed in its step-size factor on the stiff 20 N/A lift, a warning)
+    free_jacobian = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, km / mass],
+                              [0.0, -kb * thmax / (inductance * qmax),
+                               -resistance / inductance]])
+    held_jacobian = np.array([[-resistance / inductance]])
+
     def record(t, sample):
         k = int(round(t / dt))
         if abs(t - grid[k]) < 1e-12 or abs(t - k * dt) < 1e-12:
@@ -91,7 +98,7 @@ def reference_axis(constants, gravity, q0, schedule, t_end, dt=DT):
                     return s[0] - balance
                 release.terminal = True
                 release.direction = 1 if at_lower else -1
-                sol = solve_ivp(held, (t, t1), [i], events=release, **opts)
+                sol = solve_ivp(held, (t, t1), [i], events=release, jac=held_jacobian, **opts)
                 bound = 0.0 if at_lower else qmax
                 for tk, ik in zip(sol.t, sol.y[0]):
                     record(tk, (bound, 0.0, ik))
@@ -111,7 +118,8 @@ def reference_axis(constants, gravity, q0, schedule, t_end, dt=DT):
                 return s[0] - qmax
             hit_lower.terminal = hit_upper.terminal = True
             hit_lower.direction, hit_upper.direction = -1, 1
-            sol = solve_ivp(free, (t, t1), state, events=(hit_lower, hit_upper), **opts)
+            sol = solve_ivp(free, (t, t1), state, events=(hit_lower, hit_upper),
+                            jac=free_jacobian, **opts)
             for tk, sk in zip(sol.t, sol.y.T):
                 record(tk, sk)
             if sol.status == 1:

@@ -40,6 +40,7 @@ from typing import Dict, List, Optional, Sequence
 
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
+from rclpy.validate_namespace import validate_namespace
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from .fleet_crane import FLEET_WIDE, FleetCrane
@@ -112,6 +113,10 @@ class Fleet:
         return count, text
 
     def _add_crane(self, context, namespace: str, overrides) -> None:
+        try:  # before the node: a node refused half-built leaves rclpy warning at its end
+            validate_namespace(namespace)
+        except Exception as exc:  # noqa: B902
+            raise StartupError(f'namespace {namespace!r}: {exc}') from None
         try:
             crane = FleetCrane(self, context=context, namespace=namespace,
                                parameter_overrides=overrides)
