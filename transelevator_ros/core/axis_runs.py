@@ -63,10 +63,11 @@ MIN_WINDOW = 256
 DENSE_GAP = 16
 """An event this few steps into a window starts a step-by-step burst."""
 
-SCALAR_RUN = 8
-"""Steps without an event after which a step-by-step burst hands over to windows."""
+SCALAR_RUN = 16
+"""Steps without an event after which a step-by-step burst hands over to windows (half as many
+before the burst's first event)."""
 
-BURST = 64
+BURST = 128
 """Longest step-by-step burst (steps written at once; a dense run takes several)."""
 
 
@@ -103,12 +104,12 @@ def _toeplitz(blocks: np.ndarray) -> np.ndarray:
     :param blocks: (n, p, 3): the contribution of an input p-vector at position l to the
         state after position j, for j - l = 0..n-1 (as row-vector factors)
     """
-    n, width, _ = blocks.shape
-    out = np.zeros((n, width, n, 3))
+    n, width, size = blocks.shape
+    out = np.zeros((n, width, n, size))
     for lag in range(n):
         rows = np.arange(n - lag)
         out[rows, :, rows + lag, :] = blocks[lag]
-    return out.reshape(n * width, n * 3)
+    return out.reshape(n * width, n * size)
 
 
 class BlockRecursion:
@@ -117,12 +118,16 @@ class BlockRecursion:
 
     :param step_map: the 5x5 (or 3x5) step map on ``[x, u, 1]``: ``Phi = M[:3, :3]``,
         ``gamma = M[:3, 3]``, ``f = M[:3, 4]``
+    :param states: the states recursed (their rows of ``Phi`` may not involve the others):
+        all three, or ``(2,)`` for the current alone of a held mode
     """
 
-    def __init__(self, step_map: np.ndarray):
-        phi = np.array(step_map[:3, :3], dtype=float)
-        gamma = np.array(step_map[:3, 3], dtype=float)
-        offset = np.array(step_map[:3, 4], dtype=float)
+    def __init__(self, step_map: np.ndarray, states: Tuple[int, ...] = (0, 1, 2)):
+        rows = list(states)
+        self._size = len(rows)
+        phi = np.array(np.asarray(step_map)[np.ix_(rows, rows)], dtype=float)
+        gamma = np.array(np.asarray(step_map)[rows, 3], dtype=float)
+        offset = np.array(np.asarray(step_map)[rows, 4], dtype=float)
         powers = _powers(phi, FIRST_BLOCK)
         # level 0: scalar inputs; row l of the Toeplitz matrix holds Phi^(j-l) gamma
         self._forced = [_toeplitz((powers[:FIRST_BLOCK] @ gamma)[:, None, :])]
@@ -143,7 +148,7 @@ class BlockRecursion:
 
     def _run(self, level: int, x0: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         size = self._sizes[level]
-        steps = inputs.shape[0]
+        steps, dim = inputs.shape[0], self._size
         blocks = -(-steps // size)
         if blocks * size != steps:
             padded = np.zeros((blocks * size,) + inputs.shape[1:])
@@ -156,14 +161,14 @@ class BlockRecursion:
             states += x0 @ self._free[level]
         else:
             self._level(level + 1)
-            starts = np.empty((blocks, 3))
+            starts = np.empty((blocks, dim))
             starts[0] = x0
-            starts[1:] = self._run(level + 1, x0, states[:-1, -3:])
+            starts[1:] = self._run(level + 1, x0, states[:-1, -dim:])
             states += starts @ self._free[level]
-        return states.reshape(blocks * size, 3)[:steps]
+        return states.reshape(blocks * size, dim)[:steps]
 
     def states(self, x0: np.ndarray, inputs: np.ndarray) -> np.ndarray:
-        """Return the states after each of the ``len(inputs)`` steps from ``x0``: (N, 3)."""
+        """Return the states after each of the ``len(inputs)`` steps from ``x0``: (N, size)."""
         return self._run(0, np.asarray(x0, dtype=float), np.asarray(inputs, dtype=float))
 
 
@@ -181,7 +186,11 @@ class ModeRuns:
     """
 
     def __init__(self, step_map: np.ndarray, span: int):
-        self.recursion = BlockRecursion(step_map)
+        rows = np.asarray(step_map, dtype=float)[:3]
+        self.held = bool(np.array_equal(rows[:2], np.eye(5)[:2]) and rows[2, 0] == 0.0
+                         and rows[2, 1] == 0.0)
+        """Whether q and v stay and the current alone moves (a held mode's map)."""
+        self.recursion = BlockRecursion(step_map, (2,) if self.held else (0, 1, 2))
         self.span = max(int(span), 1)
         self._powers = _power_table(np.array(step_map[:3, :3], dtype=float), self.span)
         self.reset()
@@ -204,7 +213,12 @@ class ModeRuns:
             steps = min(self.span, inputs.shape[0] - step)
             reference = np.empty((steps + 1, 3))
             reference[0] = x
-            reference[1:] = self.recursion.states(reference[0], inputs[step:step + steps])
+            if self.held:   # q and v stay: the current alone, a scalar recursion
+                reference[1:, :2] = reference[0, :2]
+                reference[1:, 2] = self.recursion.states(
+                    reference[0, 2:], inputs[step:step + steps])[:, 0]
+            else:
+                reference[1:] = self.recursion.states(reference[0], inputs[step:step + steps])
             self._start, self._reference, offset = step, reference, 0
         count = min(count, self._reference.shape[0] - 1 - offset)
         y0, y1, y2 = self._reference[offset].tolist()
@@ -324,17 +338,19 @@ class AxisRunner:
         """
         Step one by one in Python floats from step ``done``, events included.
 
-        Ends after :data:`SCALAR_RUN` steps without an event, or :data:`BURST` steps;
+        Ends after :data:`SCALAR_RUN` steps without an event (half as many before the
+        first), or :data:`BURST` steps;
         returns (steps done, state, events still dense).
         """
         stops = self.stops
         lower, upper, balance, dt = stops.lower, stops.upper, stops.balance, stops.dt
         rows = []
         quiet = 0
+        limit = SCALAR_RUN // 2   # until the burst's first event
         mode, q, v = stops.mode(q, v, i)
         a0, a1, a2, a3, a4, b0, b1, b2, b3, b4, c0, c1, c2, c3, c4 = self._scalar_rows(mode)
         for u in inputs[done:done + BURST].tolist():
-            if quiet == SCALAR_RUN:
+            if quiet >= limit:
                 break
             if mode == FREE:
                 nq = a0 * q + a1 * v + a2 * i + a3 * u + a4
@@ -354,12 +370,13 @@ class AxisRunner:
             q, v, i = stops.step(q, v, i, u, dt)
             self.event_steps += 1
             quiet = 0
+            limit = SCALAR_RUN
             rows.append((q, v, i))
             mode, q, v = stops.mode(q, v, i)
             a0, a1, a2, a3, a4, b0, b1, b2, b3, b4, c0, c1, c2, c3, c4 = self._scalar_rows(
                 mode)
         out[done:done + len(rows)] = rows
-        return done + len(rows), (q, v, i), quiet < SCALAR_RUN
+        return done + len(rows), (q, v, i), quiet < limit
 
 
 def run_axes(runners: List[AxisRunner], x0: np.ndarray, inputs: np.ndarray,

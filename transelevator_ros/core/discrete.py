@@ -244,8 +244,10 @@ class DiscreteModel:
         inputs = np.asarray(inputs, dtype=float)
         if inputs.ndim != 2 or inputs.shape[1] != N_INPUTS:
             raise ModelError(f'inputs must have shape (N, 3), got {inputs.shape}')
-        bad = ~np.all(np.isfinite(inputs) & (np.abs(inputs) <= MAX_INPUT_VOLTAGE), axis=1)
-        if bad.any():
+        # two passes without temporaries (a NaN makes max and min NaN), the row only if bad
+        if inputs.size and not (inputs.max() <= MAX_INPUT_VOLTAGE
+                                and inputs.min() >= -MAX_INPUT_VOLTAGE):
+            bad = ~np.all(np.isfinite(inputs) & (np.abs(inputs) <= MAX_INPUT_VOLTAGE), axis=1)
             row = int(np.flatnonzero(bad)[0])
             raise ModelError(f'input voltages must be finite and within '
                              f'+-{MAX_INPUT_VOLTAGE:g} V; row {row} is {inputs[row].tolist()}')

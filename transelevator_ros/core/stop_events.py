@@ -32,7 +32,9 @@ and ``F = expm1(lambda t)/lambda``:
 (every entry within 1e-13 of the natural size of its state: travel, terminal speed and held
 current under 24 V) at durations from 1e-6 dt to dt, checked once per axis at its first
 event; elsewhere (near-repeated eigenvalues, extreme parameters) ``expm`` is used.  Stop times are
-roots of ``q(t) - bound`` found by a safeguarded Newton iteration (|error| < 1e-15 s + 4 eps t).
+roots of ``q(t) - bound`` found by a bracketed iteration (|error| < 1e-15 s + 4 eps t): Halley's
+method on the closed form from the root of its Taylor quadratic (real poles, about three
+evaluations of two ``expm1`` each), a safeguarded Newton iteration otherwise.
 """
 
 import cmath
@@ -169,6 +171,8 @@ class FreeMotion:
         """
         if self.closed_form:
             coefficients = self._coefficients(v, i, u, 1.0)
+            if self._real:
+                return self._real_stop_time(q, coefficients, bound, duration, end_q)
 
             def state(t):
                 return self._at(q, coefficients, t)
@@ -182,6 +186,78 @@ class FreeMotion:
 
         t = find_root(gap, duration, q - bound, end_q - bound)
         return t, state(t)
+
+    def _real_stop_time(self, q, coefficients, bound, duration, end_q):
+        r"""
+        :meth:`stop_time` for real poles: Halley's method on the closed form, bracketed.
+
+        With ``m_k = expm1(lambda_k t)``, ``f(t) = q - bound + v^* t + (alpha_1/lambda_1)
+        m_1 + (alpha_2/lambda_2) m_2``, ``f' = v^* + alpha_1 (1 + m_1) + alpha_2 (1 + m_2)``
+        and ``f'' = lambda_1 alpha_1 (1 + m_1) + lambda_2 alpha_2 (1 + m_2)``: one pair of
+        ``expm1`` per iterate.  The start is the first root of the Taylor quadratic
+        ``f(0) + f'(0) t + f''(0) t^2 / 2`` (the secant where it has none in the bracket);
+        a Halley step ``f f' / (f'^2 - f f'' / 2)`` that leaves the bracket, or does not at
+        least halve the previous one, is replaced by bisection, and the iteration stops as
+        :func:`find_root` does (|error| < TIME_TOLERANCE + 4 eps t).  The state at the root
+        ``t - s`` comes from the last iterate's exponentials to first order in the last
+        step ``s`` (``exp(lambda (t - s)) = E (1 - lambda s)``, the neglected term
+        ``(lambda s)^2 / 2 < 1e-23`` relative).
+        """
+        v_eq, i_eq, alpha1, alpha2 = coefficients
+        l1, l2 = self.lambdas
+        beta1, beta2 = alpha1 / l1, alpha2 / l2
+        f0 = q - bound
+        if f0 == 0.0:
+            return 0.0, self._at(q, coefficients, 0.0)
+        lo, hi = 0.0, duration
+        t = _first_guess(f0, end_q - bound, v_eq + alpha1 + alpha2,
+                         l1 * alpha1 + l2 * alpha2, duration)
+        previous = math.inf
+        for _ in range(400):
+            if not lo < t < hi:
+                t = 0.5 * (lo + hi)
+            m1, m2 = math.expm1(l1 * t), math.expm1(l2 * t)
+            value = f0 + v_eq * t + beta1 * m1 + beta2 * m2
+            e1, e2 = alpha1 * (1.0 + m1), alpha2 * (1.0 + m2)
+            if value == 0.0:
+                return t, (q + v_eq * t + beta1 * m1 + beta2 * m2, v_eq + e1 + e2,
+                           i_eq + (l1 * e1 + l2 * e2) / self.a)
+            rate = v_eq + e1 + e2
+            if (value < 0.0) == (f0 < 0.0):
+                lo = t
+            else:
+                hi = t
+            tolerance = TIME_TOLERANCE + 4.0 * EPS * t
+            bend = rate * rate - 0.5 * value * (l1 * e1 + l2 * e2)
+            step = value * rate / bend if bend != 0.0 else math.inf
+            if abs(step) < tolerance or hi - lo < tolerance:
+                if not (abs(step) < tolerance and lo <= t - step <= hi):
+                    step = 0.0
+                e1, e2 = e1 * (1.0 - l1 * step), e2 * (1.0 - l2 * step)
+                t -= step
+                return t, (q + v_eq * t + beta1 * (m1 - l1 * step * (1.0 + m1))
+                           + beta2 * (m2 - l2 * step * (1.0 + m2)),
+                           v_eq + e1 + e2, i_eq + (l1 * e1 + l2 * e2) / self.a)
+            if lo < t - step < hi and abs(step) < 0.5 * previous:
+                previous = abs(step)
+                t -= step
+            else:
+                previous = 0.5 * (hi - lo)
+                t = lo + previous
+        return t, self._at(q, coefficients, t)
+
+
+def _first_guess(f0: float, f_end: float, rate0: float, curve0: float,
+                 duration: float) -> float:
+    """Return the first root of the Taylor quadratic in (0, duration), or the secant's."""
+    secant = duration * f0 / (f0 - f_end) if f_end != f0 else 0.5 * duration
+    # first root of the Taylor quadratic, written for g = f sign(f0) > 0 at 0
+    sign = 1.0 if f0 > 0.0 else -1.0
+    w, b = rate0 * sign, curve0 * sign
+    disc = w * w - 2.0 * b * f0 * sign
+    denominator = -w + math.sqrt(disc) if disc >= 0.0 else 0.0
+    guess = 2.0 * f0 * sign / denominator if denominator > 0.0 else -1.0
+    return guess if 0.0 < guess < duration else secant
 
 
 def find_root(gap: Callable[[float], Tuple[float, float]], t_end: float, f_start: float,
@@ -306,8 +382,10 @@ class AxisStops:
                 continue
             released = False
             if remaining == self.dt:
-                end = tuple(r[0] * q + r[1] * v + r[2] * i + r[3] * u + r[4]
-                            for r in self._rows)
+                a, b, c = self._rows
+                end = (a[0] * q + a[1] * v + a[2] * i + a[3] * u + a[4],
+                       b[0] * q + b[1] * v + b[2] * i + b[3] * u + b[4],
+                       c[0] * q + c[1] * v + c[2] * i + c[3] * u + c[4])
             else:
                 end = self.motion.state(q, v, i, u, remaining)
             if self.lower - POSITION_TOLERANCE <= end[0] <= self.upper + POSITION_TOLERANCE:
