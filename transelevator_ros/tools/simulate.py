@@ -194,7 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="one row every 1/HZ s (sim_node's publish_rate grid and noise "
                         'draws); default: every step')
     parser.add_argument('--output', metavar='PATH',
-                        help='FILE.csv, FILE.npz, FILE.mcap or a new DIRECTORY (rosbag2 bag); '
+                        help='FILE.csv, .npz, .parquet, .mcap or a new DIRECTORY (rosbag2 bag); '
                         'default: CSV on stdout')
     return parser
 
