@@ -114,7 +114,10 @@ def test_a_target_outside_the_travel_is_refused_and_the_crane_does_not_move(cran
     assert probe.goal['goal'] == '0'
     since = probe.latest()
     assert spin_until(executor, lambda: probe.latest() >= since + 500_000_000, DEADLINE)
-    assert np.all(probe.window(since, 0.5) == 0.0)
+    window = probe.window(since, 0.5)
+    assert np.all(window == 0.0), (
+        f'the crane is not at rest at 0: first {window[0]}, last {window[-1]} m; controller '
+        f'status {probe.goal}')
 
 
 def test_one_point_is_reached_within_half_a_millimetre_and_held(crane):

@@ -137,6 +137,7 @@ def test_reset_returns_to_the_initial_position_with_commands_zeroed(transelevato
     reset = sim.states[-1]
     assert (reset.t, reset.position, reset.velocity, reset.effort) == (
         0.5, (0.1, 0.0, 0.05), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    sim.spin_until(lambda: sim.applied[-1].t >= 0.5, message='the applied record of the reset')
     assert (sim.applied[-1].t, sim.applied[-1].values) == (0.5, (0.0, 0.0, 0.0))
     after = sim.advance(0.7)
     assert stamps(between(sim.states, since=0.5)) == [500_000_000] + [
@@ -161,10 +162,15 @@ def test_in_lockstep_the_crane_waits_and_a_voltage_cmd_moves_it_one_period(trans
 def test_stamped_commands_apply_at_their_stamp_and_late_ones_on_arrival(transelevator_sim):
     sim = transelevator_sim
     sim.run_schedule([(0.0123, (0.0, 0.0, 5.0))], 0.1)
+    # applied_voltages is a topic of its own: its record may come after the samples
+    sim.spin_until(lambda: sim.applied and sim.applied[-1].stamp >= 13_000_000,
+                   message='the applied record of the schedule')
     assert (sim.applied[-1].stamp, sim.applied[-1].values) == (13_000_000, (0.0, 0.0, 5.0)), \
         'rounded up to the physics grid'
     sim.send_stamped(0.05, (0.0, 0.0, 1.0))  # in the past: applies at the current step
     sim.run_schedule([], 0.2, window=2)
+    sim.spin_until(lambda: sim.applied[-1].stamp >= 120_000_000,
+                   message='the applied records of the late command and the schedule')
     assert [(r.stamp, r.values) for r in sim.applied[-2:]] == [
         (100_000_000, (0.0, 0.0, 1.0)), (120_000_000, (0.0, 0.0, 5.0))], \
         'the late command at 0.1 s, then the schedule held from the window edge'

@@ -135,8 +135,13 @@ class UserProbe:
         return future.result().values
 
     def positions(self):
-        """Return the latest sample's joint positions: m, x z y (None before any sample)."""
-        return list(self.joints[-1].position) if self.joints else None
+        """
+        Return the latest sample's joint positions: m, x z y.
+
+        NaN before any sample, so that a wait on a position keeps waiting (every comparison
+        with NaN is false) instead of failing on a sample not in yet.
+        """
+        return list(self.joints[-1].position) if self.joints else [float('nan')] * 3
 
     def axis_status(self, axis: str):
         """Yield (stamp ns, level, message, key/values) of every status of ``axis`` so far."""
