@@ -126,8 +126,11 @@ class TranselevatorController(Node):
                                                self._on_goal, 10)
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._on_post_set)
+        self.follower = None
         if self.get_parameter('follow_sim').value:
             self.follower = SimFollower(self, self.get_parameter('sim_node').value)
+            if self.pipeline is not None:  # no estimate (and no command) with defaults
+                self.pipeline.ready = lambda: self.follower.synced
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = self.create_timer(
             1.0 / float(self.get_parameter('diagnostics_rate').value), self._tick, clock=steady)
@@ -184,6 +187,8 @@ class TranselevatorController(Node):
         self._report_if_arrived()
 
     def _on_external(self, message: JointState) -> None:
+        if self.follower is not None and not self.follower.synced:
+            return  # the crane's parameters are not known yet: no command from defaults
         try:
             estimate = estimate_of(message, self.controller)
         except ValueError as exc:

@@ -100,6 +100,11 @@ class EstimatorPipeline:
         self.on_estimate = on_estimate
         self.observer = None
         self.samples = 0
+        self.waited = 0
+        # False while the crane's parameters are not known yet (follow_sim: until the
+        # simulator answered): a sample then is left out rather than estimated with
+        # defaults (another sample period, another noise) that a controller would act on
+        self.ready: Callable[[], bool] = lambda: True
         self.rebuild()
         # applied first: when both are ready, the executor takes the input record first
         self._applied = node.create_subscription(Vector3Stamped, 'applied_voltages',
@@ -136,6 +141,9 @@ class EstimatorPipeline:
         self.observer.add_input(stamp_ns(message.header.stamp), axis_values(message))
 
     def _on_pot(self, message: Vector3Stamped) -> None:
+        if not self.ready():
+            self.waited += 1
+            return
         self.samples += 1
         estimate = self.observer.update(stamp_ns(message.header.stamp), axis_values(message))
         self.on_estimate(estimate, message.header.stamp)
@@ -144,7 +152,9 @@ class EstimatorPipeline:
         """Key-values for /diagnostics."""
         o = self.observer
         estimate = o.estimate()
-        values = {'samples': str(self.samples), 'replays (late inputs)': str(o.replays),
+        values = {'samples': str(self.samples),
+                  'samples before the crane was known': str(self.waited),
+                  'replays (late inputs)': str(o.replays),
                   'inputs too late to replay': str(o.late_inputs),
                   'reinitialisations': str(o.resets)}
         for k, axis in enumerate(AXES):
@@ -185,6 +195,7 @@ class TranselevatorObserver(Node):
         self.add_post_set_parameters_callback(lambda _: self.pipeline.rebuild())
         if self.get_parameter('follow_sim').value:
             self.follower = SimFollower(self, self.get_parameter('sim_node').value)
+            self.pipeline.ready = lambda: self.follower.synced
         self._timer = self.create_timer(
             1.0 / float(self.get_parameter('diagnostics_rate').value), self._report,
             clock=Clock(clock_type=ClockType.STEADY_TIME))
