@@ -36,8 +36,12 @@ OK, WARN = b'\x00', b'\x01'
 
 
 def test_a_timed_out_axis_gets_0_v_warns_while_it_moves_then_says_idle_and_is_logged():
-    # the lift holds its upper stop under 10 V; cut to 0 V it sinks (~0.9 s) to its lower stop
-    with crane('-p', 'diagnostics_rate:=20.0', '-p', 'command_timeout:=0.5') as probe:
+    # the lift holds its upper stop under 10 V; cut to 0 V it sinks (~0.9 s) to its lower stop.
+    # /diagnostics samples the state on a wall-clock timer: at a quarter of real time the fall
+    # lasts ~3.6 s of wall time, so even a paced sim catching up after a stall on a loaded
+    # machine reports it moving many times
+    with crane('-p', 'diagnostics_rate:=20.0', '-p', 'command_timeout:=0.5',
+               '-p', 'real_time_factor:=0.25') as probe:
         assert probe.wait_matched() and probe.spin_until(lambda: probe.joints)
         probe.send((0.0, 10.0, 0.0))
         assert probe.spin_until(lambda: probe.positions()[1] == 0.29), 'the lift rose'
