@@ -34,7 +34,6 @@ Run from the source tree: ``python bench/bench_controller.py [--payload 5] [--sk
 """
 
 import argparse
-import fcntl
 import json
 import os
 from pathlib import Path
@@ -55,18 +54,9 @@ NOISE = 0.005
 
 
 def take_domain():
-    """Hold a free ROS domain ID (the tests' lock files) for this process."""
-    lock_dir = Path(tempfile.gettempdir()) / 'transelevator_ros_domains'
-    lock_dir.mkdir(exist_ok=True)
-    for domain in range(101, 0, -1):
-        handle = open(lock_dir / f'{domain}.lock', 'w')
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        return domain, handle
-    raise RuntimeError('no free ROS domain ID')
+    """Hold a free ROS domain ID for this process (bench_common's lock files)."""
+    from bench_common import take_domain_id
+    return take_domain_id(), None
 
 
 def print_legs(legs, total, bound):

@@ -41,10 +41,11 @@ ROS_DOMAIN_ID (``--domain``, default 90) and localhost discovery.  Also, for the
 import argparse
 import os
 from pathlib import Path
-import signal
 import subprocess
 import sys
 import time
+
+from bench_common import start_node, stop
 
 ROOT = Path(__file__).resolve().parent.parent
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -242,28 +243,13 @@ class Receiver:
 
 def start_process(kind, executor, *ros_args):
     """Start the baseline or sim_node child process."""
+    if kind != 'baseline':
+        return start_node('sim_node', ros_args, ('--executor', executor))
     env = dict(os.environ, PYTHONUNBUFFERED='1', PYTHONPATH=str(ROOT))
-    if kind == 'baseline':
-        command = [sys.executable, str(Path(__file__).resolve()), '--baseline-child',
-                   '--executor', executor]
-    else:
-        command = [sys.executable, '-m', 'transelevator_ros.nodes.sim_node',
-                   '--executor', executor,
-                   '--ros-args', *ros_args]
+    command = [sys.executable, str(Path(__file__).resolve()), '--baseline-child',
+               '--executor', executor]
     return subprocess.Popen(command, env=env, cwd=str(ROOT), stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
-
-
-def stop(process):
-    """SIGINT the child, wait, return its status."""
-    if process.poll() is None:
-        process.send_signal(signal.SIGINT)
-    try:
-        process.wait(timeout=20)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
-    return process.returncode
 
 
 def percentile(values, q):

@@ -38,7 +38,6 @@ Each run takes its own ROS_DOMAIN_ID (flock, as the tests do) with localhost-onl
 """
 
 import argparse
-import fcntl
 import json
 import math
 import os
@@ -51,19 +50,9 @@ import time
 
 
 def _take_domain_id():
-    """Hold a free domain ID in 1..101 under the tests' flock scheme (test/conftest.py)."""
-    lock_dir = Path(tempfile.gettempdir()) / 'transelevator_ros_domains'
-    lock_dir.mkdir(exist_ok=True)
-    for domain in range(101, 0, -1):
-        handle = open(lock_dir / f'{domain}.lock', 'w')
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        globals()['_DOMAIN_LOCK'] = handle
-        return domain
-    raise RuntimeError('no free ROS domain ID')
+    """Hold a free domain ID (bench_common's lock files, the tests' flock scheme)."""
+    from bench_common import take_domain_id
+    return take_domain_id()
 
 
 os.environ['ROS_DOMAIN_ID'] = str(_take_domain_id())
