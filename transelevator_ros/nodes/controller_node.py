@@ -30,12 +30,9 @@ from typing import List
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
@@ -46,7 +43,7 @@ from .crane_config import (crane_model, crane_table, crane_values, declare, reje
 from .observer_node import EstimatorPipeline, joint_state_of, observer_table
 from .qos import command_qos, output_qos
 from .sim_parameters import Declaration, StartupError
-from .spinning import EXECUTORS, make_executor, non_ros_arguments, spin
+from .spinning import run
 from ..core.controller import CraneController, GoalError
 from ..core.observer import Estimate
 from ..core.params import ParameterError
@@ -238,39 +235,22 @@ class TranselevatorController(Node):
         self._diagnostics.publish(message)
 
 
+def usage() -> str:
+    """Return the --help text."""
+    return ('usage: controller_node [--executor {events,single}] [--ros-args -p NAME:=VALUE '
+            '...]\n\nReference position '
+            'controller of the transelevator: joint_trajectory in, voltage_cmd out '
+            '(docs/controller.md).\n\nparameters: those of the crane (as sim_node) and\n'
+            + '\n'.join(f'  {d.name} = {d.default!r}: {d.descriptor.description}'
+                        for d in observer_table() + controller_table()))
+
+
 def main(args=None) -> int:
     """Run controller_node until SIGINT/SIGTERM (0); 1 if it cannot start, 2 bad usage."""
-    own = non_ros_arguments(args, sys.argv)
-    executor = DEFAULT_EXECUTOR
-    if len(own) == 2 and own[0] == '--executor' and own[1] in EXECUTORS:
-        executor, own = own[1], []
-    if own and not any(a in ('-h', '--help') for a in own):
-        print(f'controller_node: unknown arguments {own}', file=sys.stderr)
-        return 2
-    if any(a in ('-h', '--help') for a in own):
-        print('usage: controller_node [--executor {events,single}] [--ros-args -p NAME:=VALUE '
-              '...]\n\nReference position '
-              'controller of the transelevator: joint_trajectory in, voltage_cmd out '
-              '(docs/controller.md).\n\nparameters: those of the crane (as sim_node) and\n'
-              + '\n'.join(f'  {d.name} = {d.default!r}: {d.descriptor.description}'
-                          for d in observer_table() + controller_table()))
-        return 0
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
-    node = None
-    status = 0
-    try:
-        node = TranselevatorController()
-        spin([node], make_executor(executor))
-    except StartupError as exc:
-        rclpy.logging.get_logger(CONTROLLER_NODE_NAME).fatal(f'cannot start: {exc}')
-        status = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+    def build(_params_files):
+        return [TranselevatorController()], None, None
+    return run('controller_node', CONTROLLER_NODE_NAME, usage, args, build,
+               executor_kind=DEFAULT_EXECUTOR)
 
 
 if __name__ == '__main__':

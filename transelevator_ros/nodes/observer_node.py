@@ -27,20 +27,17 @@ from typing import Callable, List
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 from .crane_config import (crane_model, crane_table, crane_values, declare, reject_or_accept,
                            SimFollower)
 from .qos import applied_qos, output_qos
 from .sim_parameters import Declaration, StartupError
-from .spinning import EXECUTORS, make_executor, non_ros_arguments, spin
+from .spinning import run
 from ..core.control_design import ObserverTuning
 from ..core.model import FREE, HELD_LOWER
 from ..core.observer import CraneObserver, Estimate
@@ -227,39 +224,21 @@ class TranselevatorObserver(Node):
         self._diagnostics.publish(message)
 
 
+def usage() -> str:
+    """Return the --help text."""
+    return ('usage: observer_node [--executor {events,single}] [--ros-args -p NAME:=VALUE '
+            '...]\n\nKalman filter of the '
+            'transelevator: pot_voltages + applied_voltages in, estimated_joint_states out '
+            '(docs/controller.md).\n\nparameters: those of the crane (as sim_node) and\n'
+            + '\n'.join(f'  {d.name} = {d.default!r}: {d.descriptor.description}'
+                        for d in observer_table()))
+
+
 def main(args=None) -> int:
     """Run observer_node until SIGINT/SIGTERM (0); 1 if it cannot start, 2 bad usage."""
-    own = non_ros_arguments(args, sys.argv)
-    executor = 'events'
-    if len(own) == 2 and own[0] == '--executor' and own[1] in EXECUTORS:
-        executor, own = own[1], []
-    if own and not any(a in ('-h', '--help') for a in own):
-        print(f'observer_node: unknown arguments {own}', file=sys.stderr)
-        return 2
-    if own:
-        print('usage: observer_node [--executor {events,single}] [--ros-args -p NAME:=VALUE '
-              '...]\n\nKalman filter of the '
-              'transelevator: pot_voltages + applied_voltages in, estimated_joint_states out '
-              '(docs/controller.md).\n\nparameters: those of the crane (as sim_node) and\n'
-              + '\n'.join(f'  {d.name} = {d.default!r}: {d.descriptor.description}'
-                          for d in observer_table()))
-        return 0
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
-    node = None
-    status = 0
-    try:
-        node = TranselevatorObserver()
-        spin([node], make_executor(executor))
-    except StartupError as exc:
-        rclpy.logging.get_logger(OBSERVER_NODE_NAME).fatal(f'cannot start: {exc}')
-        status = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+    def build(_params_files):
+        return [TranselevatorObserver()], None, None
+    return run('observer_node', OBSERVER_NODE_NAME, usage, args, build, executor_kind='events')
 
 
 if __name__ == '__main__':
