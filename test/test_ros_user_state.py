@@ -36,13 +36,8 @@ OK, WARN = b'\x00', b'\x01'
 
 
 def test_a_timed_out_axis_gets_0_v_warns_while_it_moves_then_says_idle_and_is_logged():
-    # the lift holds its upper stop under 10 V; cut to 0 V it sinks (~0.9 s) to its lower stop.
-    # /diagnostics samples the state on a wall-clock timer: at a quarter of real time the fall
-    # lasts ~3.6 s of wall time, so even a paced sim catching up after a stall on a loaded
-    # machine reports it moving many times
-    with crane('-r', '__ns:=/timeout', '-p', 'diagnostics_rate:=20.0', '-p',
-               'command_timeout:=0.5', '-p', 'real_time_factor:=0.25',
-               namespace='/timeout') as probe:
+    # the lift holds its upper stop under 10 V; cut to 0 V it sinks (~0.9 s) to its lower stop
+    with crane('-p', 'diagnostics_rate:=20.0', '-p', 'command_timeout:=0.5') as probe:
         assert probe.wait_matched() and probe.spin_until(lambda: probe.joints)
         probe.send((0.0, 10.0, 0.0))
         assert probe.spin_until(lambda: probe.positions()[1] == 0.29), 'the lift rose'
@@ -59,8 +54,7 @@ def test_a_timed_out_axis_gets_0_v_warns_while_it_moves_then_says_idle_and_is_lo
         z = list(probe.axis_status('z'))
         warned = [(t, v) for t, level, message, v in z
                   if level == WARN and message == 'command timed out: 10 V cut to 0 V']
-        assert warned, [(t, level, message, v.get('velocity [m/s]'), v.get('input voltage [V]'),
-                         v.get('timed out')) for t, level, message, v in z]
+        assert warned, [(level, message) for _, level, message, _ in z]
         assert all(v['input voltage [V]'] == '0' and float(v['velocity [m/s]']) < 0
                    for _, v in warned), 'WARN only while the cut-off axis still moves'
         idle = [(t, v) for t, level, message, v in z if level == OK and message == 'idle']

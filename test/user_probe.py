@@ -144,15 +144,10 @@ class UserProbe:
         return list(self.joints[-1].position) if self.joints else [float('nan')] * 3
 
     def axis_status(self, axis: str):
-        """
-        Yield (stamp ns, level, message, key/values) of every status of ``axis`` so far.
-
-        Only this probe's crane (/diagnostics is one topic for every node of the domain).
-        """
-        name = f"{self.namespace.rstrip('/')}/transelevator_sim: axis {axis}"
+        """Yield (stamp ns, level, message, key/values) of every status of ``axis`` so far."""
         for array in self.diagnostics:
             for status in array.status:
-                if status.name == name:
+                if status.name.endswith(f': axis {axis}'):
                     yield (stamp_ns(array), status.level, status.message,
                            {kv.key: kv.value for kv in status.values})
 
