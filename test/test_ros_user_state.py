@@ -36,7 +36,8 @@ OK, WARN = b'\x00', b'\x01'
 
 
 def test_a_timed_out_axis_gets_0_v_warns_while_it_moves_then_says_idle_and_is_logged():
-    # the lift holds its upper stop under 10 V; cut to 0 V it sinks (~0.9 s) to its lower stop
+    # the lift holds its upper stop under 10 V; cut to 0 V it rests there a few ms while its
+    # current decays (not settled: WARN), then sinks (~0.9 s) to its lower stop (settled: idle)
     with crane('-p', 'diagnostics_rate:=20.0', '-p', 'command_timeout:=0.5') as probe:
         assert probe.wait_matched() and probe.spin_until(lambda: probe.joints)
         probe.send((0.0, 10.0, 0.0))
@@ -55,8 +56,10 @@ def test_a_timed_out_axis_gets_0_v_warns_while_it_moves_then_says_idle_and_is_lo
         warned = [(t, v) for t, level, message, v in z
                   if level == WARN and message == 'command timed out: 10 V cut to 0 V']
         assert warned, [(level, message) for _, level, message, _ in z]
-        assert all(v['input voltage [V]'] == '0' and float(v['velocity [m/s]']) < 0
-                   for _, v in warned), 'WARN only while the cut-off axis still moves'
+        assert all(v['input voltage [V]'] == '0' and float(v['velocity [m/s]']) <= 0
+                   and float(v['position [m]']) > 0 for _, v in warned), (
+            'WARN only until the cut-off lift settles on its lower stop')
+        assert any(float(v['velocity [m/s]']) < 0 for _, v in warned), 'WARN as it falls'
         idle = [(t, v) for t, level, message, v in z if level == OK and message == 'idle']
         assert min(t for t, _ in idle) > max(t for t, _ in warned)
         assert all(float(v['position [m]']) == 0.0 and v['timed out'] == 'true'

@@ -266,6 +266,26 @@ def test_the_simulation_core_splits_runs_at_commands_and_watchdog_expiries():
     assert core.x[0] == 0.05 and core.x[1] == 0.0, 'put on the shortened end stop, at rest'
 
 
+def test_an_axis_has_settled_only_at_rest_for_good_under_the_input_it_has():
+    core = Simulation(TranselevatorModel(), 1000.0, (0.0, 0.0, 0.0), command_timeout=0.5)
+    assert [core.settled(k) for k in range(3)] == [True, True, True], 'at rest, 0 V'
+    core.command([14.0, 10.0, None], 0)
+    core.advance_to(400)
+    assert core.x[4] == 0.0 and core.modes()[1] == 1, 'the lift holds its upper stop'
+    assert core.settled(1), '10 V keeps it there for good'
+    assert not core.settled(0), 'the fork carriage moves'
+    core.advance_to(501)  # the watchdog cut both to 0 V at step 500
+    assert core.timed_out[:2] == [True, True] and core.x[4] == 0.0 and core.x[3] == 0.29
+    assert not core.settled(1), 'on its upper stop with a decaying current: it will fall'
+    falling = []
+    while core.modes()[1] != -1:
+        core.advance_to(core.step + 1)
+        falling.append(core.settled(1))
+    assert not any(falling[:-1]) and falling[-1], 'settled once it lands on the lower stop'
+    core.advance_to(core.step + 6000)
+    assert abs(core.x[1]) <= 1e-9 and core.settled(0), 'the carriage coasts to rest: settled'
+
+
 def test_an_impossible_initial_position_stops_the_node_from_starting():
     with ros_context() as context:
         with pytest.raises(StartupError, match='initial position of axis y = 0.3 m is outside'):

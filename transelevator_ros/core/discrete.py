@@ -173,6 +173,12 @@ class DiscreteModel:
         return tuple(runner.stops.mode(x[3 * k], x[3 * k + 1], x[3 * k + 2])[0]
                      for k, runner in enumerate(self._runners))
 
+    def settled(self, x, u, axis: int) -> bool:
+        """Whether ``axis`` is at rest in state ``x`` and stays so under input ``u``."""
+        k = axis
+        return self._runners[k].stops.settled(float(x[3 * k]), float(x[3 * k + 1]),
+                                              float(x[3 * k + 2]), float(u[k]))
+
     def axis_event_step(self, axis: int, q: float, v: float, i: float, u: float,
                         duration: float) -> Tuple[float, float, float]:
         """Advance one axis exactly over ``duration`` (<= dt), locating stops and releases."""

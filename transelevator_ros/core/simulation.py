@@ -321,9 +321,9 @@ class Simulation:
         """Per-axis mode of the current state (FREE, HELD_LOWER, HELD_UPPER)."""
         return self.discrete.modes(self.x)
 
-    def at_rest(self, axis: int) -> bool:
-        """Whether ``axis`` is still: zero velocity (free at rest, or held on a stop)."""
-        return self.x[3 * axis + 1] == 0.0
+    def settled(self, axis: int) -> bool:
+        """Whether ``axis`` is at rest and stays at rest under the input applied now."""
+        return self.discrete.settled(self.x, self.u, axis)
 
 
 def step_of_time(seconds: float, physics_rate: float, tolerance: float = 1e-6) -> int:

@@ -304,6 +304,12 @@ def find_root(gap: Callable[[float], Tuple[float, float]], t_end: float, f_start
     return t
 
 
+REST_SPEED = 1e-9
+"""m/s: a free axis this slow counts as at rest (far below what a potentiometer resolves)."""
+REST_CURRENT = 1e-9
+"""A: and its current this close to the balancing current."""
+
+
 class AxisStops:
     """
     One axis at its end stops: its mode, and one step (or part) of it through any events.
@@ -345,6 +351,24 @@ class AxisStops:
                 if i >= self.balance:
                     return HELD_UPPER, q, v
         return FREE, q, v
+
+    def settled(self, q: float, v: float, i: float, u: float) -> bool:
+        """
+        Whether the axis is at rest and stays at rest under a constant input ``u`` (V).
+
+        Held at a stop: its current tends to ``u/R``, so the hold lasts for good if ``u/R``
+        keeps the net force outward (a lift cut to 0 V on its upper stop rests there for a
+        few ms while its current decays, then falls: not settled).  Free: still within
+        :data:`REST_SPEED` and :data:`REST_CURRENT` of a balance that ``u`` keeps.
+        """
+        mode = self.mode(q, v, i)[0]
+        steady = u / self.resistance
+        if mode == HELD_LOWER:
+            return steady <= self.balance
+        if mode == HELD_UPPER:
+            return steady >= self.balance
+        return (abs(v) <= REST_SPEED and abs(i - self.balance) <= REST_CURRENT
+                and steady == self.balance)
 
     def _held(self, mode: int, i: float, u: float, remaining: float
               ) -> Tuple[float, Optional[float]]:

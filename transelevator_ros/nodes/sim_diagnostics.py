@@ -16,8 +16,9 @@
 The simulator's /diagnostics: one status per axis and one for the simulation.
 
 Per axis: OK with the axis mode ("free", "held at lower bound", ...), or "idle" once a
-command timed out and the axis is at rest with 0 V; WARN while a non-zero command was cut off
-by the watchdog and the axis still moves, after a clamped command, or after a non-finite
+command timed out and the axis has settled with 0 V (at rest for good: see
+:meth:`Simulation.settled`); WARN while a non-zero command was cut off by the watchdog and the
+axis has not settled, after a clamped command, or after a non-finite
 (ignored) command.  Key/values carry current, input, position, mode and the command counters.
 """
 
@@ -88,7 +89,7 @@ def axis_status(name: str, k: int, core: Simulation, counters: CommandCounters
     problems = []
     idle = False
     if core.timed_out[k]:
-        if core.cut_voltage[k] != 0.0 and not core.at_rest(k):
+        if core.cut_voltage[k] != 0.0 and not core.settled(k):
             problems.append(f'command timed out: {core.cut_voltage[k]:g} V cut to 0 V')
         else:
             idle = True
