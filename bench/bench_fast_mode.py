@@ -25,6 +25,8 @@ its lossless subscriptions take serialized bytes, as a recorder does, and read t
 
 - ``none``: no output subscribed (only /diagnostics, which gives the speed);
 - ``joint``: ``joint_states`` with ``lossless_qos()`` (RELIABLE, KEEP_ALL);
+- ``stamped``: ``joint_states`` and ``pot_voltages``, the stamped outputs of issue #17's
+  target, both lossless;
 - ``all``: ``joint_states``, ``pot_voltages``, ``applied_voltages`` lossless, and
   ``/clock`` with a time source's QoS (its depth-1 history loses by design; not counted).
 
@@ -78,6 +80,7 @@ class Listener:
         self.stamps = {}
         self.diagnostics = []
         lossless = {'none': [], 'joint': [(JointState, 'joint_states')],
+                    'stamped': [(JointState, 'joint_states'), (Vector3Stamped, 'pot_voltages')],
                     'all': [(JointState, 'joint_states'), (Vector3Stamped, 'pot_voltages'),
                             (Vector3Stamped, 'applied_voltages')]}[case]
         for kind, topic in lossless:
@@ -209,7 +212,7 @@ def main(argv=None) -> int:
     parser.add_argument('--baseline', default='main',
                         help="git ref of the baseline ('' for none; default main)")
     parser.add_argument('--cases', nargs='+', default=['none', 'joint', 'all'],
-                        choices=['none', 'joint', 'all'])
+                        choices=['none', 'joint', 'stamped', 'all'])
     parser.add_argument('--modes', nargs='+', default=['fast', 'lockstep'],
                         choices=['fast', 'lockstep'])
     parser.add_argument('--receiver', choices=['events', 'single'], default='events')
@@ -230,13 +233,13 @@ def main(argv=None) -> int:
                 for label, tree in trees:
                     row = run_case(tree, case, mode, args.duration, args.receiver, args.raw)
                     results.setdefault((mode, case, label), []).append(row)
-                    print(f'[{repeat + 1}/{args.repeats}] {mode:8s} {case:5s} {label:15s}: '
+                    print(f'[{repeat + 1}/{args.repeats}] {mode:8s} {case:7s} {label:15s}: '
                           f"{row['speed']:7.1f} sim s/wall s, CPU {row['cpu']:5.1f} %, "
                           f"received {row['received']}, lost {row['lost']}, "
                           f"exit {row['status']}", flush=True)
     print('\nsummary (median [min, max] over repeats):')
     for (mode, case, label), rows in results.items():
-        line = (f'  {mode:8s} {case:5s} {label:15s}: {spread(r["speed"] for r in rows)} sim s '
+        line = (f'  {mode:8s} {case:7s} {label:15s}: {spread(r["speed"] for r in rows)} sim s '
                 f'per wall s, lost {[r["lost"] for r in rows]}')
         base = results.get((mode, case, trees[0][0]))
         if label == 'this tree' and base is not None and base is not rows:

@@ -201,9 +201,32 @@ def test_csv_from_polars_and_from_numpy_read_back_to_the_same_doubles_and_parque
         back = np.loadtxt(path, delimiter=',', skiprows=1)
         np.testing.assert_array_equal(back, table)
         assert texts[engine].splitlines()[0] == ','.join(OUTPUT_COLUMNS)
+        write_csv(result, tmp_path / f'{engine}-by-path.csv', engine=engine)
+        assert (tmp_path / f'{engine}-by-path.csv').read_text() == texts[engine], (
+            'a path gets the same text as a stream')
     assert texts['polars'] != texts['numpy'], 'two different engines were really used'
     with open(tmp_path / 'run.parquet', 'wb') as stream:
         write_parquet(result, stream)
     frame = polars.read_parquet(tmp_path / 'run.parquet')
     assert frame.columns == list(OUTPUT_COLUMNS)
     np.testing.assert_array_equal(frame.to_numpy(), table)
+
+
+def test_a_full_disk_while_writing_csv_exits_2_with_one_line_and_leaves_no_file(
+        tmp_path, monkeypatch, capsys):
+    import polars
+
+    (tmp_path / 'run.csv').write_text('an earlier result\n')
+
+    def full(self, file, **kwargs):
+        with open(file, 'wb') as stream:
+            stream.write(b't,U1\n0,')
+        raise OSError('No space left on device (os error 28)')
+    monkeypatch.setattr(polars.DataFrame, 'write_csv', full)
+    with pytest.raises(SystemExit) as exited:
+        simulate.main(['--duration', '0.01', '--output', str(tmp_path / 'run.csv')])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert exited.value.code == 2 and len(lines) == 1, lines
+    assert 'No space left on device' in lines[0], lines
+    assert [p.name for p in tmp_path.iterdir()] == ['run.csv'], 'no partial file left'
+    assert (tmp_path / 'run.csv').read_text() == 'an earlier result\n', 'not replaced'
