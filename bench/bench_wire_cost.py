@@ -22,8 +22,10 @@ batches) at ``--rate`` per second on a RELIABLE KEEP_LAST 100,000 writer (sim_no
 QoS); a child process reads them with ``lossless_qos()`` on an EventsExecutor, either
 deserialized into Python messages (what a plain rclpy callback gets) or as serialized bytes
 (``raw=True``, what a recorder takes).  Printed per case: the publisher's and the reader's CPU
-per message (all their threads), the rate the reader sustained and what it received.  It
-explains the fast-mode figures of docs/sim_node.md: at 200x real time and 100 Hz, 40,000
+per message (all their threads), the rate the reader sustained, what it received, and how
+much the writer's resident memory grew (its history of samples not yet acknowledged: with
+``--rate 0`` the reader lags and that pool grows once, then is reused).  It explains the
+fast-mode figures and the memory of docs/sim_node.md: at 200x real time and 100 Hz, 40,000
 stamped messages per second must fit in the reader's core.
 """
 
@@ -78,8 +80,14 @@ def read(kind: str, count: int, raw: bool) -> None:
     rclpy.try_shutdown()
 
 
+def rss_mb() -> float:
+    """Resident memory of this process, MB."""
+    with open('/proc/self/statm') as statm:
+        return int(statm.read().split()[1]) * os.sysconf('SC_PAGE_SIZE') / 1e6
+
+
 def publish(kind: str, count: int, rate: float, raw: bool):
-    """Publish to a reader child; return (publisher us/msg, reader us/msg, rate, received)."""
+    """Publish to a reader; return (writer us/msg, reader us/msg, rate, received, MB)."""
     import rclpy
     from rclpy.node import Node
     from rclpy.serialization import serialize_message
@@ -97,26 +105,29 @@ def publish(kind: str, count: int, rate: float, raw: bool):
         time.sleep(0.05)
     time.sleep(1.0)   # discovery settles
     data = serialize_message(message(kind))
+    memory = rss_mb()
     cpu, start = time.process_time(), time.monotonic()
     for k in range(count):
         publisher.publish(data)
-        if k % 100 == 99:
+        if rate and k % 100 == 99:
             ahead = start + (k + 1) / rate - time.monotonic()
             if ahead > 0.0:
                 time.sleep(ahead)
     writer = (time.process_time() - cpu) / count * 1e6
     out, _ = reader.communicate(timeout=330)
+    grown = rss_mb() - memory
     node.destroy_node()
     rclpy.try_shutdown()
     achieved, per_message, received = out.split()
-    return writer, float(per_message), float(achieved), int(received)
+    return writer, float(per_message), float(achieved), int(received), grown
 
 
 def main() -> int:
     """Run every case once, each publisher in a process of its own; print the table."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--count', type=int, default=60000)
-    parser.add_argument('--rate', type=float, default=10000.0, help='messages/s offered')
+    parser.add_argument('--rate', type=float, default=10000.0,
+                        help='messages/s offered (0: as fast as the writer goes)')
     parser.add_argument('--child', nargs=3, help=argparse.SUPPRESS)
     parser.add_argument('--case', nargs=2, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -127,20 +138,21 @@ def main() -> int:
         print(*publish(args.case[0], args.count, args.rate, bool(int(args.case[1]))))
         return 0
     isolate()
-    print(f'{args.count} messages at {args.rate:g}/s offered, RELIABLE KEEP_LAST 100000 writer, '
+    offered = f'{args.rate:g}/s' if args.rate else 'an unlimited rate'
+    print(f'{args.count} messages at {offered}, RELIABLE KEEP_LAST 100000 writer, '
           'lossless reader on an EventsExecutor in another process')
     print(f'{"topic":14s} {"reader":13s} {"writer us/msg":>14s} {"reader us/msg":>14s} '
-          f'{"reader msg/s":>13s} {"received":>9s}')
+          f'{"reader msg/s":>13s} {"received":>9s} {"writer RSS +MB":>15s}')
     for kind in KINDS:
         for raw in (False, True):
             out = subprocess.run([sys.executable, __file__, '--case', kind, str(int(raw)),
                                   '--count', str(args.count), '--rate', str(args.rate)],
                                  capture_output=True, text=True, timeout=600,
                                  env=dict(os.environ, PYTHONPATH=str(ROOT)))
-            writer, reader, achieved, received = out.stdout.split()[-4:]
+            writer, reader, achieved, received, grown = out.stdout.split()[-5:]
             print(f'{kind:14s} {"bytes (raw)" if raw else "deserialized":13s} '
                   f'{float(writer):14.1f} {float(reader):14.1f} {float(achieved):13.0f} '
-                  f'{received:>9s}', flush=True)
+                  f'{received:>9s} {float(grown):15.1f}', flush=True)
     return 0
 
 
