@@ -115,7 +115,8 @@ def main():
         for name, inputs in patterns.items():
             discrete = DiscreteModel(model, DT)   # its tables are built inside the timing
             package = rate(lambda: discrete.simulate(x0, inputs), args.steps)
-            events[name] = discrete.event_steps
+            events[name] = (discrete.event_steps,
+                            [runner.event_steps for runner in discrete._runners])
             base = {label: rate(function, steps) for label, (function, steps)
                     in baselines(discrete, x0, inputs, loop_steps, lib_steps).items()}
             for method, value in [('package', package)] + list(base.items()):
@@ -127,7 +128,9 @@ def main():
     worst = np.inf
     for (name, method), values in results.items():
         if method == 'package':
-            print(f'{name} ({events[name]} event steps)')
+            total, per_axis = events[name]
+            print(f'{name} ({total} event steps; x z y: {per_axis[0]}, {per_axis[1]}, '
+                  f'{per_axis[2]})')
         values = np.array(values)
         low, high = values.min(axis=0), values.max(axis=0)
         print(f'  {method:<26}{low[0]:>11,.0f}-{high[0]:<12,.0f}{low[1]:>7.1f}-{high[1]:<8.1f}'

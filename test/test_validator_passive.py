@@ -63,11 +63,21 @@ def test_the_bag_holds_every_message_the_simulator_published_and_survives_sigint
             watcher.close()
     assert validator.poll() is None, 'the validator ended before SIGINT'
     code = output.stop(signal.SIGINT)
-    assert code == 2, output.text()  # passive, nobody commanded: e_u is missing
     report = read_report(out)
     assert report['interrupted'] is True
-    assert 'no messages on /applied_voltages U1' in report['missing']
     messages, counts = read_bag(out / 'bag')
+    # nobody commanded: the simulator's one applied record (0 V at its start, VOLATILE)
+    # reaches the validator only if it matched that publisher before the record went out, a
+    # matter of discovery time (it did once beside two busy loops). With the record e_u is
+    # scored (exit 0); without it e_u is missing (exit 2)
+    applied = messages.get('/applied_voltages', [])
+    if applied:
+        assert code == 0, output.text()
+        assert [(m.vector.x, m.vector.y, m.vector.z) for _, m in applied] == [(0.0, 0.0, 0.0)]
+        assert report['rmse_u'] is not None and report['missing'] == []
+    else:
+        assert code == 2, output.text()
+        assert 'no messages on /applied_voltages U1' in report['missing']
     stamps = [stamp_ns(m) for _, m in messages['/pot_voltages']]
     assert stamps[-1] == watcher.stamps[-1], "it got the simulator's last sample"
     assert stamps == sorted(set(stamps)), 'in order, each once'
