@@ -273,7 +273,7 @@ def test_an_axis_has_settled_only_at_rest_for_good_under_the_input_it_has():
     core.advance_to(400)
     assert core.x[4] == 0.0 and core.modes()[1] == 1, 'the lift holds its upper stop'
     assert core.settled(1), '10 V keeps it there for good'
-    assert not core.settled(0), 'the fork carriage moves'
+    assert not core.settled(0), 'the travel axis moves'
     core.advance_to(501)  # the watchdog cut both to 0 V at step 500
     assert core.timed_out[:2] == [True, True] and core.x[4] == 0.0 and core.x[3] == 0.29
     assert not core.settled(1), 'on its upper stop with a decaying current: it will fall'
@@ -283,7 +283,7 @@ def test_an_axis_has_settled_only_at_rest_for_good_under_the_input_it_has():
         falling.append(core.settled(1))
     assert not any(falling[:-1]) and falling[-1], 'settled once it lands on the lower stop'
     core.advance_to(core.step + 6000)
-    assert abs(core.x[1]) <= 1e-9 and core.settled(0), 'the carriage coasts to rest: settled'
+    assert abs(core.x[1]) <= 1e-9 and core.settled(0), 'the travel axis coasts to rest: settled'
 
 
 def test_an_impossible_initial_position_stops_the_node_from_starting():

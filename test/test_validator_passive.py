@@ -68,7 +68,7 @@ def test_the_bag_holds_every_message_the_simulator_published_and_survives_sigint
     messages, counts = read_bag(out / 'bag')
     # nobody commanded: the simulator's one applied record (0 V at its start, VOLATILE)
     # reaches the validator only if it matched that publisher before the record went out, a
-    # matter of discovery time (it did once beside two busy loops). With the record e_u is
+    # matter of discovery time (it did beside two busy loops). With the record e_u is
     # scored (exit 0); without it e_u is missing (exit 2)
     applied = messages.get('/applied_voltages', [])
     if applied:
@@ -83,8 +83,11 @@ def test_the_bag_holds_every_message_the_simulator_published_and_survives_sigint
     assert stamps == sorted(set(stamps)), 'in order, each once'
     assert all(b - a == NS_PER_S // 200 for a, b in zip(stamps, stamps[1:])), 'no gap'
     assert len(stamps) >= 400, 'the validator matched the simulator seconds late'
-    published_since = [s for s in watcher.stamps if s >= stamps[0]]
-    assert stamps == published_since, 'every sample from its first on'
+    # from the later of the two recorders' first samples (either may match the new
+    # publisher first; under load the validator did, 2.1 s before the watcher)
+    start = max(stamps[0], watcher.stamps[0])
+    published_since = [s for s in watcher.stamps if s >= start]
+    assert [s for s in stamps if s >= start] == published_since, 'every sample from then on'
     for topic in ('/pot_voltages', '/joint_states', '/x/pot_voltage'):
         entry = report['messages'][topic]
         assert counts[topic] == entry['received'] >= len(published_since) - 1
