@@ -20,7 +20,6 @@ run from its own source tree in the same run as the working tree, so that a rati
 two codes on the same machine at the same load.
 """
 
-import fcntl
 import os
 from pathlib import Path
 import signal
@@ -30,29 +29,24 @@ import sys
 import tempfile
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def take_domain_id() -> int:
-    """Hold a free ROS domain ID in 1..101 under the tests' flock scheme (test/conftest.py)."""
-    lock_dir = Path(tempfile.gettempdir()) / 'transelevator_ros_domains'
-    lock_dir.mkdir(exist_ok=True)
-    for domain in range(101, 0, -1):
-        handle = open(lock_dir / f'{domain}.lock', 'w')
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        globals()['_DOMAIN_LOCK'] = handle
-        return domain
-    raise RuntimeError('no free ROS domain ID')
+sys.path.insert(0, str(ROOT))   # this tree's package, not an installed one
 
 
 def isolate() -> int:
-    """Take a domain ID and localhost-only discovery for this process and its children."""
-    domain = take_domain_id()
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    """
+    Take a domain ID and localhost-only discovery for this process and its children.
+
+    The ID comes from the tests' allocator (:mod:`transelevator_ros.testing.domains`: an
+    ``flock`` per ID, held while this process lives), so a benchmark never shares a domain with
+    a test run or another benchmark.
+    """
+    from transelevator_ros.testing.domains import allocate_domain_id, isolation_overrides
+    domain = allocate_domain_id()
+    for name, value in isolation_overrides(domain).items():
+        if value is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = value
     os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
     return domain
 

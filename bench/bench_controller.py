@@ -42,6 +42,7 @@ import sys
 import tempfile
 import time
 
+from bench_common import isolate
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -51,12 +52,6 @@ from transelevator_ros.core.closed_loop import ClosedLoop, LoopConfig  # noqa: E
 from transelevator_ros.core.cycle import CycleSpec, run_cycle  # noqa: E402
 
 NOISE = 0.005
-
-
-def take_domain():
-    """Hold a free ROS domain ID for this process (bench_common's lock files)."""
-    from bench_common import take_domain_id
-    return take_domain_id(), None
 
 
 def print_legs(legs, total, bound):
@@ -220,8 +215,7 @@ def main() -> int:
                   + ' '.join(f'{v * 1e3:.4f}' for v in position))
     if options.skip_ros:
         return 0
-    domain, _lock = take_domain()
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    domain = isolate()
     print(f'  paced, real time, both nodes on the EventsExecutor, {NOISE * 1e3:g} mV, one goal '
           '(0.05, 0.12, 0.08) m from home, error averaged over 0.5 s after 3.5 s:')
     for rate in (250.0, 500.0, 1000.0):

@@ -82,8 +82,8 @@ def read(kind: str, count: int, raw: bool) -> None:
 
 def rss_mb() -> float:
     """Resident memory of this process, MB."""
-    with open('/proc/self/statm') as statm:
-        return int(statm.read().split()[1]) * os.sysconf('SC_PAGE_SIZE') / 1e6
+    import psutil
+    return psutil.Process().memory_info().rss / 1e6
 
 
 def publish(kind: str, count: int, rate: float, raw: bool):

@@ -40,7 +40,6 @@ Each run takes its own ROS_DOMAIN_ID (flock, as the tests do) with localhost-onl
 import argparse
 import json
 import math
-import os
 from pathlib import Path
 import signal
 import subprocess
@@ -48,16 +47,9 @@ import sys
 import tempfile
 import time
 
+from bench_common import isolate  # before numpy: it sets OPENBLAS_NUM_THREADS
 
-def _take_domain_id():
-    """Hold a free domain ID (bench_common's lock files, the tests' flock scheme)."""
-    from bench_common import take_domain_id
-    return take_domain_id()
-
-
-os.environ['ROS_DOMAIN_ID'] = str(_take_domain_id())
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+isolate()
 
 from geometry_msgs.msg import Vector3Stamped  # noqa: E402
 import numpy as np  # noqa: E402

@@ -61,10 +61,6 @@ def _polars():
     return polars
 
 
-def _frame(polars, table: np.ndarray):
-    return polars.DataFrame(table, schema=list(OUTPUT_COLUMNS))
-
-
 def _columns_frame(polars, result):
     """Return the table of ``result`` as a polars frame, column by column (no stacked copy)."""
     columns = [result.times, *result.inputs.T, *result.states.T, *result.outputs.T]
@@ -92,8 +88,8 @@ def write_csv(result, stream: Union[BinaryIO, str, Path], engine: str = 'auto') 
     table = table_of(result)
     if polars is not None:
         for start in range(0, table.shape[0], CSV_BLOCK):
-            _frame(polars, table[start:start + CSV_BLOCK]).write_csv(
-                stream, include_header=start == 0)
+            block = polars.DataFrame(table[start:start + CSV_BLOCK], schema=list(OUTPUT_COLUMNS))
+            block.write_csv(stream, include_header=start == 0)
         return
     stream.write((','.join(OUTPUT_COLUMNS) + '\n').encode())
     for start in range(0, table.shape[0], CSV_BLOCK):
@@ -105,7 +101,7 @@ def write_parquet(result, stream: BinaryIO) -> None:
     polars = _polars()
     if polars is None:
         raise OutputError('Parquet output needs the polars package (pip install polars)')
-    _frame(polars, table_of(result)).write_parquet(stream)
+    _columns_frame(polars, result).write_parquet(stream)
 
 
 def write_npz(result, stream: BinaryIO) -> None:
