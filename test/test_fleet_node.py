@@ -103,7 +103,11 @@ def record_lockstep(namespaces):
         def done():
             return all(g[t] and seconds(g[t][-1].header.stamp) >= END - 1e-9
                        for g in got.values() for t in ('pots', 'joints'))
-        assert spin_until(executor, done, TIMEOUT), 'every crane ran to the end of its schedule'
+        assert spin_until(executor, done, TIMEOUT), (
+            'every crane ran to the end of its schedule; last stamps (s) and window sent: '
+            + repr({ns: ([seconds(g[t][-1].header.stamp) if g[t] else None
+                          for t in ('pots', 'joints')], drivers[ns].sent)
+                    for ns, g in got.items()}))
         spin_until(executor, lambda: clocks and seconds(clocks[-1].clock) >= END - 1e-9, 5.0)
         executor.shutdown()
         node.destroy_node()
