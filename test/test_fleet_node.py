@@ -65,9 +65,11 @@ class Windowed:
 
 def record_lockstep(namespaces):
     """Drive each namespace with its schedule to END; return {ns: {k: (pots, joint)}}."""
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import Vector3Stamped
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
@@ -94,9 +96,18 @@ def record_lockstep(namespaces):
             drivers[ns] = Windowed(publisher, SCHEDULES[schedule], vector_msg, time_msg)
             node.create_subscription(JointState, f'{ns}/joint_states', drivers[ns].on_sample,
                                      lossless_qos())
+        # a crane publishes its first window's samples once: its writers must have matched
+        # this node's readers before it gets the window.  Discovery reaches a crane in the
+        # order the readers were made, so a status of it on a /diagnostics reader made last
+        # says it has matched the others too (as transelevator_ros.testing's wait_matched).
+        statuses = set()
+        node.create_subscription(
+            DiagnosticArray, '/diagnostics', lambda m: statuses.update(s.name for s in m.status),
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         assert spin_until(executor, lambda: all(
-            d.publisher.get_subscription_count() > 0 and node.count_publishers(
-                f'{ns}/pot_voltages') > 0 for ns, d in drivers.items()), TIMEOUT)
+            d.publisher.get_subscription_count() > 0
+            and f'{ns}/transelevator_sim: simulation' in statuses
+            for ns, d in drivers.items()), TIMEOUT), f'statuses seen: {sorted(statuses)}'
         for driver in drivers.values():
             driver.on_sample(None)
 

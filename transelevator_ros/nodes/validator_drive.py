@@ -221,14 +221,27 @@ class PhasesMixin:
                        f'startup_timeout {self.cfg["startup_timeout"]} s')
 
     def _pause_or_reset(self) -> None:
-        """Paced: pause.  Lockstep: make sure it is not paused (an earlier run may have)."""
-        ready = self.pause_client is not None and self.pause_client.service_is_ready()
-        if ready:
+        """
+        Paced: pause.  Lockstep: make sure it is not paused (an earlier run may have).
+
+        A simulator known to run paced (its ``lockstep`` parameter false) without a pause
+        service is refused here: the two resets could not show that, since on a loaded
+        machine both may land between two of its steps (the same stamp, as if stopped).
+        With the mode unknown, the reset marker is all there is to go by.
+        """
+        if self.pause_client is not None and self.pause_client.service_is_ready():
             self._future = self.pause_client.call_async(
                 SetBool.Request(data=self.sim_lockstep is not True))
             self._enter('pausing')
-        else:
+        elif self.sim_lockstep is not False:
             self._reset()
+        elif self.pause_client is None or self._timed_out():
+            why = ('no pause_service is set' if self.pause_client is None else
+                   f'its pause service {self.cfg["pause_service"]!r} did not come up within '
+                   f'startup_timeout {self.cfg["startup_timeout"]} s')
+            self._fail(f'the simulator runs paced (lockstep false) and {why}: its commands '
+                       'could not take effect at their simulated times (it needs lockstep '
+                       'or a pause service)')
 
     def _phase_pausing(self) -> None:
         if self._future.done():
