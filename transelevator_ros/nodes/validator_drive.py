@@ -40,6 +40,8 @@ from ..core.metrics import NS_PER_S
 
 SETTLE_S = 0.3
 """Wall time without a message of the window before the recording is closed."""
+ASK_AGAIN_S = 1.0
+"""s of wall time without a reply after which get_parameters is asked again."""
 PRE_T0 = 10_000
 """Stamped messages kept while the reset step is located (replayed from t0 on)."""
 
@@ -196,13 +198,17 @@ class PhasesMixin:
                            f'startup_timeout {self.cfg["startup_timeout"]} s')
             return
         if self.parameters_client is not None and self.parameters_client.service_is_ready():
-            self._future = self.parameters_client.call_async(self.parameters_request())
+            self._ask_parameters()
             self._enter('parameters')
         elif self.parameters_client is None or self._timed_out():
             if self.parameters_client is not None:
                 self.run.warnings.append(f'the simulator node {self.cfg["simulator_node"]!r} '
                                          'did not answer: its mode and publish rate unknown')
             self._enter('matching')
+
+    def _ask_parameters(self) -> None:
+        self._future = self.parameters_client.call_async(self.parameters_request())
+        self._asked = time.monotonic()
 
     def _phase_parameters(self) -> None:
         if self._future.done():
@@ -211,6 +217,13 @@ class PhasesMixin:
         elif self._timed_out():
             self.run.warnings.append('the simulator did not answer get_parameters')
             self._enter('matching')
+        elif time.monotonic() - self._asked > ASK_AGAIN_S:
+            # a reply is lost when the simulator's reply writer had not yet matched this
+            # node's reader (a service is "ready" once this side has matched); asking is
+            # harmless, so ask again.  An answer also says the simulator has matched the
+            # readers made before that one (discovery keeps their order): outputs, services.
+            self.parameters_client.remove_pending_request(self._future)
+            self._ask_parameters()
 
     def _phase_matching(self) -> None:
         unmatched = self.unmatched()
