@@ -54,6 +54,29 @@ def spin_until(executor, predicate, timeout: float, step: float = 0.01) -> bool:
     return bool(predicate())
 
 
+def matched_by(node, names):
+    """
+    Return a predicate: every sim node of ``names`` has matched ``node``'s readers so far.
+
+    A sim publishes a sample once (lockstep: in answer to a command); if its writer has not
+    yet matched a reader then, that reader never gets it.  ``get_publisher_count()`` says only
+    that the reader matched the writer, not the other way round.  Discovery data reaches the
+    sim in the order the readers were made, so a status of it on the /diagnostics reader made
+    here (last) says it has matched the earlier ones too (as ``SimClient.wait_matched``).
+
+    :param names: fully qualified node names, e.g. ``'/transelevator_sim'``
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    seen = set()
+    node.create_subscription(
+        DiagnosticArray, '/diagnostics',
+        lambda message: seen.update(s.name.split(': ')[0] for s in message.status),
+        QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    return lambda: all(name in seen for name in names)
+
+
 def make_executor(context) -> SingleThreadedExecutor:
     """Return a SingleThreadedExecutor on ``context``."""
     return SingleThreadedExecutor(context=context)

@@ -20,7 +20,7 @@ import sys
 import textwrap
 
 import numpy as np
-from ros_helpers import node_process, ros_context, spin_until, stop_process
+from ros_helpers import matched_by, node_process, ros_context, spin_until, stop_process
 
 TIMEOUT = 90.0
 RATE = 100.0
@@ -65,11 +65,9 @@ class Windowed:
 
 def record_lockstep(namespaces):
     """Drive each namespace with its schedule to END; return {ns: {k: (pots, joint)}}."""
-    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import Vector3Stamped
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
@@ -96,18 +94,10 @@ def record_lockstep(namespaces):
             drivers[ns] = Windowed(publisher, SCHEDULES[schedule], vector_msg, time_msg)
             node.create_subscription(JointState, f'{ns}/joint_states', drivers[ns].on_sample,
                                      lossless_qos())
-        # a crane publishes its first window's samples once: its writers must have matched
-        # this node's readers before it gets the window.  Discovery reaches a crane in the
-        # order the readers were made, so a status of it on a /diagnostics reader made last
-        # says it has matched the others too (as transelevator_ros.testing's wait_matched).
-        statuses = set()
-        node.create_subscription(
-            DiagnosticArray, '/diagnostics', lambda m: statuses.update(s.name for s in m.status),
-            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-        assert spin_until(executor, lambda: all(
-            d.publisher.get_subscription_count() > 0
-            and f'{ns}/transelevator_sim: simulation' in statuses
-            for ns, d in drivers.items()), TIMEOUT), f'statuses seen: {sorted(statuses)}'
+        # a crane publishes its first window's samples once: it must have matched the readers
+        matched = matched_by(node, [f'{ns}/transelevator_sim' for ns in drivers])
+        assert spin_until(executor, lambda: matched() and all(
+            d.publisher.get_subscription_count() > 0 for d in drivers.values()), TIMEOUT)
         for driver in drivers.values():
             driver.on_sample(None)
 

@@ -18,7 +18,7 @@ import subprocess
 import sys
 
 import numpy as np
-from ros_helpers import node_process, ros_context, spin_until, stop_process
+from ros_helpers import matched_by, node_process, ros_context, spin_until, stop_process
 
 SCHEDULE = ((0.0, (14.0, 10.0, 4.0)), (0.5, (-30.0, 0.0, -2.0)), (1.0, (0.0, 10.0, 2.5)),
             (1.53, (6.0, 11.0, 0.0)))
@@ -90,11 +90,12 @@ def test_sim_node_in_lockstep_and_simulate_give_the_same_pot_voltages_noise_incl
             node.create_subscription(Vector3Stamped, 'pot_voltages', pots.append, lossless_qos())
             commands = node.create_publisher(Vector3Stamped, 'voltage_cmd_stamped',
                                              schedule_qos())
-            assert spin_until(executor, lambda: commands.get_subscription_count() > 0
-                              and node.count_publishers('pot_voltages') > 0, TIMEOUT)
             driver = WindowedSchedule(commands, vector_msg, time_msg)
             node.create_subscription(Vector3Stamped, 'pot_voltages', driver.on_sample,
                                      lossless_qos())
+            matched = matched_by(node, ['/transelevator_sim'])
+            assert spin_until(executor, lambda: commands.get_subscription_count() > 0
+                              and matched(), TIMEOUT)
             driver.on_sample(None)
 
             def done():

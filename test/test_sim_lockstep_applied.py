@@ -14,7 +14,7 @@
 
 """Lockstep: a change applied at a horizon off the publish grid is published at once."""
 
-from ros_helpers import node_process, ros_context, spin_until, stop_process
+from ros_helpers import matched_by, node_process, ros_context, spin_until, stop_process
 
 
 def test_a_change_at_a_horizon_between_samples_is_on_applied_voltages_while_the_sim_waits():
@@ -37,8 +37,9 @@ def test_a_change_at_a_horizon_between_samples_is_on_applied_voltages_while_the_
                                      lossless_qos())
             commands = node.create_publisher(Vector3Stamped, 'voltage_cmd_stamped',
                                              schedule_qos())
+            matched = matched_by(node, ['/transelevator_sim'])
             assert spin_until(executor, lambda: commands.get_subscription_count() > 0
-                              and node.count_publishers('applied_voltages') > 0, 60.0)
+                              and matched(), 60.0)
             # 5 ms: between the samples at 0 and 10 ms; the horizon moves there and stops
             commands.publish(vector_msg(time_msg(5_000_000), (1.0, 2.0, 3.0)))
             assert spin_until(executor, lambda: any(

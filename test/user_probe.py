@@ -87,8 +87,8 @@ class UserProbe:
                                       latched_qos())
         self.node.create_subscription(String, 'robot_description', self.descriptions.append,
                                       latched_qos())
-        sim = namespace.rstrip('/') + '/transelevator_sim'
-        self.parameters = AsyncParameterClient(self.node, sim)
+        self.sim_name = namespace.rstrip('/') + '/transelevator_sim'
+        self.parameters = AsyncParameterClient(self.node, self.sim_name)
         self._array = Float64MultiArray
         self._float = Float64
 
@@ -105,9 +105,16 @@ class UserProbe:
         self.axis_commands[axis].publish(self._float(data=float(value)))
 
     def matched(self) -> bool:
-        """Whether the sim's command subscription and every output publisher matched."""
+        """
+        Whether the sim matched the command publisher and this probe's output readers.
+
+        The readers: a /diagnostics status of the sim, on a reader made after them (see
+        ``ros_helpers.matched_by``; a reader's own publisher count says the converse).
+        """
         return (self.command.get_subscription_count() > 0
-                and all(s.get_publisher_count() > 0 for s in self.subscriptions))
+                and all(s.get_publisher_count() > 0 for s in self.subscriptions)
+                and any(s.name.startswith(f'{self.sim_name}: ')
+                        for m in self.diagnostics for s in m.status))
 
     def wait_matched(self, timeout=TIMEOUT) -> bool:
         """Spin until :meth:`matched`."""
