@@ -40,6 +40,9 @@ case "$mode" in
   setup) setup ;;
   sim)
     setup
+    # discovery on this machine only unless the caller chose otherwise (SUBNET: the network)
+    export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+    echo "quickstart: ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE" >&2
     exec "$venv/bin/sim_node" "$@" ;;
   test)
     setup
