@@ -22,7 +22,7 @@ exercised.
 import array
 
 from geometry_msgs.msg import Vector3Stamped
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, reject, settings, strategies as st
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message
@@ -39,15 +39,16 @@ STAMPS = st.integers(min_value=0, max_value=(2 ** 31 - 1) * NS_PER_S + NS_PER_S 
 @settings(deadline=None, max_examples=50)
 @given(values=st.lists(st.lists(FINITE, min_size=9, max_size=9), min_size=1, max_size=30),
        stamps=st.data(),
-       names=st.lists(st.text(st.characters(blacklist_characters='\x00'), min_size=1,
-                              max_size=12), min_size=3, max_size=3, unique=True))
+       # names as a ROS string parameter can hold them: UTF-8 text (no lone surrogates)
+       names=st.lists(st.text(st.characters(codec='utf-8', exclude_characters='\x00'),
+                              min_size=1, max_size=12), min_size=3, max_size=3, unique=True))
 def test_joint_states_come_out_as_rclpy_builds_them(values, stamps, names):
     rows = np.array(values)
     ns = stamps.draw(st.lists(STAMPS, min_size=len(rows), max_size=len(rows)))
     try:
         batch = SampleOutputs._joint_batch(names)
-    except WireError:
-        pytest.skip('a name happens to contain a sentinel')  # never seen; the node falls back
+    except WireError:   # a name happens to contain a sentinel: never seen; the node falls back
+        reject()
     messages = [deserialize_message(b, JointState)
                 for b in batch.messages(ns, rows[:, 0:3], rows[:, 3:6], rows[:, 6:9])]
     for message, row, stamp in zip(messages, rows, ns):
