@@ -113,8 +113,10 @@ def test_a_paused_crane_rejoins_the_fleets_time_from_the_state_it_froze_in(fleet
     after = [m for _, m in probes[1].joints[before:]]
     assert seconds(after[0].header.stamp) == pytest.approx(resumed, abs=1e-9)
     assert after[0].position[0] >= x_before and after[0].velocity[0] > 0.0, 'the frozen state'
-    steps = np.diff([round(seconds(m.header.stamp) * 50.0) for m in after])
-    assert np.all(steps == 1), 'the grid restarts at the rejoin step'
+    # in integer ns: the rejoin step is any physics step, so stamp x 50 Hz may be n + 0.5
+    # (resumed at 1.850 s: 92.5, 93.5, ... which round() takes to 92, 94, 94, 96)
+    gaps = np.diff([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in after])
+    assert np.all(gaps == 20_000_000), 'the grid restarts at the rejoin step, 50 Hz from it'
     latest = seconds(probes[2].joints[-1][1].header.stamp)
     assert abs(seconds(after[-1].header.stamp) - latest) < 0.5, 'on the fleet time again'
 
