@@ -16,7 +16,8 @@
 
 import contextlib
 
-from ros_helpers import make_executor, node_process, ros_context, spin_until, stop_process
+from ros_helpers import (make_executor, matched_by, node_process, ros_context, spin_until,
+                         stop_process)
 
 TIMEOUT = 60.0
 """s: generous deadline for every wait (2 loaded cores)."""
@@ -83,11 +84,12 @@ class UserProbe:
             for k, a in enumerate('xzy')]
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append,
                                       QoSProfile(depth=100))
+        self.sim_name = namespace.rstrip('/') + '/transelevator_sim'
+        self._sim_matched = matched_by(self.node, [self.sim_name])   # after the output readers
         self.node.create_subscription(MarkerArray, 'markers', self.markers.append,
                                       latched_qos())
         self.node.create_subscription(String, 'robot_description', self.descriptions.append,
                                       latched_qos())
-        self.sim_name = namespace.rstrip('/') + '/transelevator_sim'
         self.parameters = AsyncParameterClient(self.node, self.sim_name)
         self._array = Float64MultiArray
         self._float = Float64
@@ -108,13 +110,12 @@ class UserProbe:
         """
         Whether the sim matched the command publisher and this probe's output readers.
 
-        The readers: a /diagnostics status of the sim, on a reader made after them (see
-        ``ros_helpers.matched_by``; a reader's own publisher count says the converse).
+        The readers: ``ros_helpers.matched_by`` (a reader's own publisher count says the
+        converse).
         """
         return (self.command.get_subscription_count() > 0
                 and all(s.get_publisher_count() > 0 for s in self.subscriptions)
-                and any(s.name.startswith(f'{self.sim_name}: ')
-                        for m in self.diagnostics for s in m.status))
+                and self._sim_matched())
 
     def wait_matched(self, timeout=TIMEOUT) -> bool:
         """Spin until :meth:`matched`."""
