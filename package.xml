@@ -41,6 +41,11 @@
   <!-- `transelevator simulate` writes CSV and Parquet with polars (PyPI: polars), which has no
        rosdep key either: `pip install polars` (requirements/runtime.txt pins it); without it
        CSV falls back to numpy's writer and Parquet is refused with a message naming polars. -->
+  <!-- The model core runs long runs with a kernel compiled by numba (PyPI: numba). Its rosdep
+       key python3-numba resolves on Debian and on Ubuntu bionic and focal only, not on noble
+       (Jazzy's Ubuntu), so it is not declared here: `pip install numba` (requirements/runtime.txt
+       pins it); without it the core runs its numpy path, the same states to rounding, slower
+       where events are frequent (docs/model.md). -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -37,9 +37,9 @@ setup(
     # full Jazzy install does not pull PyPI ROS wheels over the system ROS.
     # every runtime dependency of every feature (a plain `pip install .` gives them all):
     # the validator's bag (mcap writes it, rosbags' type store and Reader) and figure,
-    # simulate's fast CSV and Parquet (polars)
+    # simulate's fast CSV and Parquet (polars), the compiled model kernel (numba)
     install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML', 'matplotlib', 'mcap>=1.1',
-                      'rosbags>=0.10', 'polars>=1.0'],
+                      'rosbags>=0.10', 'polars>=1.0', 'numba>=0.59'],
     zip_safe=True,
     maintainer='transelevator_ros developers',
     maintainer_email='dev@transelevator.local',

@@ -18,11 +18,15 @@ Steps/s of the model core per input pattern, against baselines measured in the s
 ``python bench/bench_model.py [--steps 1000000] [--rounds 3]`` prints, for four input
 patterns (the paper's constant 14 10 4 V; reversed every 2 s; random every 50 ms; changing
 every step, a sine plus noise as a 1 kHz controller would send), the steps/s of
-``DiscreteModel.simulate`` (exact ZOH with end stops) and of three baselines on the same
-inputs: a plain per-step numpy loop of ``x = Ad x + Bd u + Fd`` (no stops),
+``DiscreteModel.simulate`` (exact ZOH with end stops) by its compiled kernel ("package",
+numba) and by its numpy path ("numpy path", ``compiled=False``), and of three baselines on
+the same inputs: a plain per-step numpy loop of ``x = Ad x + Bd u + Fd`` (no stops),
 ``scipy.signal.dlsim`` and, when installed, python-control's ``forced_response`` (both
 without stops).  Each round measures everything once, in turn; the table gives the range
-over rounds, and the ratios are taken within a round (the machine is shared).
+over rounds, and the ratios are taken within a round (the machine is shared).  The kernel's
+one-time load in the process (importing numba, loading or compiling its machine code) is
+timed apart, before the rounds, and the largest difference between the two paths' states
+is printed per pattern.
 """
 
 import argparse
@@ -34,6 +38,7 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')  # as the package does, befor
 import numpy as np  # noqa: E402
 from scipy import signal  # noqa: E402
 
+from transelevator_ros.core.axis_runs import compiled_failure, compiled_kernel  # noqa: E402
 from transelevator_ros.core.discrete import DiscreteModel  # noqa: E402
 from transelevator_ros.core.model import TranselevatorModel  # noqa: E402
 
@@ -109,28 +114,49 @@ def main():
     patterns = input_patterns(args.steps)
     loop_steps = min(args.steps, 100_000)
     lib_steps = min(args.steps, 200_000)
+    start = time.perf_counter()
+    compiled = compiled_kernel() is not None
+    load_s = time.perf_counter() - start
     results = {}   # (pattern, method) -> list of (steps/s, ratio to numpy loop, to dlsim)
     events = {}
+    agreement = {}
     for _ in range(args.rounds):
         for name, inputs in patterns.items():
-            discrete = DiscreteModel(model, DT)   # its tables are built inside the timing
-            package = rate(lambda: discrete.simulate(x0, inputs), args.steps)
-            events[name] = (discrete.event_steps,
-                            [runner.event_steps for runner in discrete._runners])
-            base = {label: rate(function, steps) for label, (function, steps)
-                    in baselines(discrete, x0, inputs, loop_steps, lib_steps).items()}
-            for method, value in [('package', package)] + list(base.items()):
+            runs, measured = {}, {}
+            # tables are built inside the timing: a new model per run
+            for method, flag in (('package', None), ('numpy path', False)):
+                discrete = DiscreteModel(model, DT, compiled=flag)
+                measured[method] = rate(
+                    lambda: runs.__setitem__(method, discrete.simulate(x0, inputs)),
+                    args.steps)
+                if method == 'package':
+                    events[name] = (discrete.event_steps,
+                                    [runner.event_steps for runner in discrete._runners])
+            error = np.abs(runs['package'] - runs['numpy path'])
+            agreement[name] = [error[:, j::3].max() for j in range(3)]
+            measured.update({label: rate(function, steps) for label, (function, steps)
+                             in baselines(discrete, x0, inputs, loop_steps,
+                                          lib_steps).items()})
+            for method, value in measured.items():
                 results.setdefault((name, method), []).append(
-                    (value, value / base['numpy loop'], value / base['scipy.signal.dlsim']))
+                    (value, value / measured['numpy loop'],
+                     value / measured['scipy.signal.dlsim']))
     print(f'3-axis runs, dt = {DT} s, {args.steps} steps per pattern, {args.rounds} rounds '
           f'(ranges over rounds; ratios within a round)')
+    if compiled:
+        print(f'package = the compiled kernel (numba), loaded once in {load_s:.2f} s before '
+              f'the rounds; numpy path = compiled=False')
+    else:
+        print(f'package = the numpy path: {compiled_failure()} (pip install numba)')
     print(f'{"method":<28}{"steps/s":>24}{"x numpy loop":>16}{"x dlsim":>14}')
     worst = np.inf
     for (name, method), values in results.items():
         if method == 'package':
             total, per_axis = events[name]
+            q, v, i = agreement[name]
             print(f'{name} ({total} event steps; x z y: {per_axis[0]}, {per_axis[1]}, '
-                  f'{per_axis[2]})')
+                  f'{per_axis[2]}; package - numpy path: |q| {q:.1e} m, |v| {v:.1e} m/s, '
+                  f'|i| {i:.1e} A)')
         values = np.array(values)
         low, high = values.min(axis=0), values.max(axis=0)
         print(f'  {method:<26}{low[0]:>11,.0f}-{high[0]:<12,.0f}{low[1]:>7.1f}-{high[1]:<8.1f}'

@@ -13,10 +13,11 @@
 # limitations under the License.
 
 """
-The fast stepping against the reference path it replaced, an extended-precision loop and expm.
+The numpy path against the reference path it replaced, an extended-precision loop and expm.
 
 ``legacy_discrete`` is the stepping as it was before issue 17 (powers of the 13x13 step map
-per run of constant input, ``brentq`` on ``expm`` for stop times).
+per run of constant input, ``brentq`` on ``expm`` for stop times).  The compiled kernel is
+tested in test_axis_kernel.py; here every model asks for the numpy path (``compiled=False``).
 """
 
 import math
@@ -56,7 +57,7 @@ def test_every_input_pattern_gives_the_states_of_the_reference_path(name):
     model = TranselevatorModel()
     inputs = patterns()[name]
     x0 = model.initial_state((0.1, 0.0, 0.05))
-    fast = DiscreteModel(model, DT)
+    fast = DiscreteModel(model, DT, compiled=False)
     states = fast.simulate(x0, inputs)
     reference = LegacyModel(model, DT).simulate(x0, inputs)
     assert fast.event_steps > 0, 'every pattern meets the stops'
@@ -74,9 +75,9 @@ def test_the_window_length_does_not_change_the_states(chunk):
     model = TranselevatorModel()
     inputs = patterns(1)['random every 50 ms'][:6000]
     x0 = model.initial_state((0.2, 0.1, 0.1))
-    states = DiscreteModel(model, DT, chunk=chunk).simulate(x0, inputs)
-    np.testing.assert_allclose(states, DiscreteModel(model, DT).simulate(x0, inputs),
-                               rtol=0, atol=1e-13)
+    states = DiscreteModel(model, DT, chunk=chunk, compiled=False).simulate(x0, inputs)
+    reference = DiscreteModel(model, DT, compiled=False).simulate(x0, inputs)
+    np.testing.assert_allclose(states, reference, rtol=0, atol=1e-13)
 
 
 def test_block_recursions_match_an_extended_precision_loop_of_the_same_step_map():
@@ -86,7 +87,7 @@ def test_block_recursions_match_an_extended_precision_loop_of_the_same_step_map(
         **{f'{a}.travel': 4.0 for a in 'xzy'},
         **{f'{a}.pot_max_angle': ax.transmission * 4.0 for a, ax in zip('xzy', base.axes)}})
     model = TranselevatorModel(params)
-    discrete = DiscreteModel(model, DT)
+    discrete = DiscreteModel(model, DT, compiled=False)
     rng = np.random.default_rng(5)
     inputs = rng.uniform(-2.0, 2.0, (STEPS, 3))
     inputs[:, 1] += model.balance_currents[1] * params.z.resistance   # the lift hovers
@@ -167,8 +168,8 @@ def test_stop_times_are_located_to_1e_15_s():
 
 def test_event_steps_through_the_closed_form_equal_those_through_expm():
     model = TranselevatorModel()
-    fast = DiscreteModel(model, DT)
-    slow = DiscreteModel(model, DT)
+    fast = DiscreteModel(model, DT, compiled=False)
+    slow = DiscreteModel(model, DT, compiled=False)
     for runner in slow._runners:
         runner.stops.motion._closed_form = False   # force expm
     inputs = patterns(3)['changing every step'][:8000]
@@ -180,7 +181,7 @@ def test_event_steps_through_the_closed_form_equal_those_through_expm():
 
 def test_a_held_axis_follows_its_first_order_current_under_per_step_inputs():
     model = TranselevatorModel()
-    discrete = DiscreteModel(model, DT)
+    discrete = DiscreteModel(model, DT, compiled=False)
     rng = np.random.default_rng(4)
     inputs = np.zeros((500, 3))
     inputs[:, 0] = rng.uniform(-14.0, -1.0, 500)   # pushes x against its lower stop

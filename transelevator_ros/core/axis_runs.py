@@ -39,13 +39,18 @@ inward) is redone exactly by :class:`~transelevator_ros.core.stop_events.AxisSto
 next window starts there; windows double while no event occurs.  Where events are dense (an
 axis chattering on a stop), step by step in Python floats, events included, until
 :data:`SCALAR_RUN` steps pass without one.
+
+Where numba is installed, :func:`run_axes` runs long runs (and every run once loaded) with
+the compiled step-by-step kernel of :mod:`.axis_kernel` instead (:func:`compiled_kernel`):
+the recursion of the bursts over the whole run, events in machine code too.
 """
 
-from typing import Callable, Dict, List, Tuple
+import threading
+from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from .model import FREE, HELD_LOWER
+from .model import FREE, HELD_LOWER, HELD_UPPER
 from .stop_events import AxisStops
 
 FIRST_BLOCK = 32
@@ -69,6 +74,47 @@ before the burst's first event)."""
 
 BURST = 128
 """Longest step-by-step burst (steps written at once; a dense run takes several)."""
+
+COMPILED_MIN_STEPS = 2_000_000
+"""Steps of a run from which the compiled kernel is loaded if not yet loaded (importing numba
+and loading its cached code take about 0.5 s once a process, which the kernel wins back
+over about 10^6 steps with events every few steps and 7 x 10^6 with none)."""
+
+_KERNEL_LOCK = threading.Lock()
+_KERNEL: Dict[str, object] = {}
+
+
+def compiled_kernel(load: bool = True):
+    """
+    Return the compiled per-axis kernel (:func:`.axis_kernel.run_axis`), or None.
+
+    :param load: import numba and load the kernel if not yet done (else only report)
+    :returns: None where numba is not installed or failed (:func:`compiled_failure` says
+        why), or when not loaded and ``load`` is false
+    """
+    if 'run_axis' in _KERNEL or 'failure' in _KERNEL or not load:
+        return _KERNEL.get('run_axis')
+    with _KERNEL_LOCK:
+        if not _KERNEL:
+            try:
+                from . import axis_kernel
+            except ImportError as error:   # optional dependency: pip install numba
+                _KERNEL['failure'] = f'numba is not installed ({error})'
+                return None
+            try:   # compile, or load from numba's cache, now rather than in a run
+                axis_kernel.run_axis(np.zeros(axis_kernel.N_PARAMETERS), 0.0, 0.0, 0.0,
+                                     np.zeros(1), np.zeros((1, 3)), 0)
+            except Exception as error:   # noqa: B902 - any numba failure: the numpy path
+                _KERNEL['failure'] = f'numba could not compile the axis kernel ({error})'
+                return None
+            _KERNEL['parameters'] = axis_kernel.parameters
+            _KERNEL['run_axis'] = axis_kernel.run_axis
+    return _KERNEL.get('run_axis')
+
+
+def compiled_failure() -> Optional[str]:
+    """Return why the compiled kernel is not available (after a load was tried), or None."""
+    return _KERNEL.get('failure')
 
 
 def _powers(matrix: np.ndarray, count: int) -> np.ndarray:
@@ -248,6 +294,7 @@ class AxisRunner:
         self._rows: Dict[int, Tuple[float, ...]] = {}
         self.event_steps = 0
         """Number of steps this axis took through the event solver (for benchmarks)."""
+        self._kernel_parameters: Optional[np.ndarray] = None
 
     def mode_runs(self, mode: int) -> ModeRuns:
         """Return the runs of ``mode`` (built on first use; equal stops share theirs)."""
@@ -311,6 +358,35 @@ class AxisRunner:
             else:
                 done, (q, v, i), window, dense = self._window(q, v, i, inputs, done, window,
                                                               out)
+        return np.array((q, v, i))
+
+    def kernel_parameters(self) -> np.ndarray:
+        """Return this axis's parameter vector for the compiled kernel (kernel loaded)."""
+        if self._kernel_parameters is None:
+            self._kernel_parameters = _KERNEL['parameters'](
+                self.stops, self.step_map(FREE), self.step_map(HELD_LOWER),
+                self.step_map(HELD_UPPER))
+        return self._kernel_parameters
+
+    def run_compiled(self, x0, inputs: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """
+        :meth:`run` by the compiled kernel (loaded by :func:`compiled_kernel`).
+
+        The kernel steps as :meth:`_burst` does, over the whole run; an event step it does
+        not solve (no real-pole closed form) comes back here for :meth:`AxisStops.step`.
+        """
+        kernel, parameters = _KERNEL['run_axis'], self.kernel_parameters()
+        steps = inputs.shape[0]
+        q, v, i = (float(c) for c in x0)
+        done = 0
+        while done < steps:
+            done, q, v, i, events, stuck = kernel(parameters, q, v, i, inputs, out, done)
+            self.event_steps += events
+            if stuck:
+                q, v, i = self.stops.step(q, v, i, float(inputs[done]), self.stops.dt)
+                self.event_steps += 1
+                out[done] = (q, v, i)
+                done += 1
         return np.array((q, v, i))
 
     def _window(self, q: float, v: float, i: float, inputs: np.ndarray, done: int,
@@ -380,9 +456,21 @@ class AxisRunner:
 
 
 def run_axes(runners: List[AxisRunner], x0: np.ndarray, inputs: np.ndarray,
-             out: np.ndarray) -> None:
-    """Run every axis of ``x0`` (9,) under ``inputs`` (N, 3) into ``out`` (N, 9)."""
-    states = np.empty((inputs.shape[0], 3))   # contiguous: products write whole blocks
+             out: np.ndarray, compiled: Optional[bool] = None) -> None:
+    """
+    Run every axis of ``x0`` (9,) under ``inputs`` (N, 3) into ``out`` (N, 9).
+
+    :param compiled: True: the compiled kernel (loaded if needed; the caller checked that
+        numba is there); False: the numpy path; None: the kernel if loaded, or if the run
+        has :data:`COMPILED_MIN_STEPS` or more and numba is installed
+    """
+    steps = inputs.shape[0]
+    if compiled is None:
+        compiled = compiled_kernel(load=steps >= COMPILED_MIN_STEPS) is not None
+    elif compiled:
+        compiled = compiled_kernel() is not None
+    states = np.empty((steps, 3))   # contiguous: products write whole blocks
     for k, runner in enumerate(runners):
-        runner.run(x0[3 * k:3 * k + 3], np.ascontiguousarray(inputs[:, k]), states)
+        run = runner.run_compiled if compiled else runner.run
+        run(x0[3 * k:3 * k + 3], np.ascontiguousarray(inputs[:, k]), states)
         out[:, 3 * k:3 * k + 3] = states

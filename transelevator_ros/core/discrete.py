@@ -21,12 +21,12 @@ simulation (:mod:`transelevator_ros.core.simulation`) and the offline tools run 
 """
 
 import math
-from typing import Dict, Tuple
+from typing import Dict, Optional, Tuple
 
 import numpy as np
 from scipy.linalg import expm
 
-from .axis_runs import AxisRunner, run_axes
+from .axis_runs import AxisRunner, compiled_failure, compiled_kernel, run_axes
 from .model import (FREE, MAX_INPUT_VOLTAGE, ModelError, N_INPUTS,
                     N_STATES, TranselevatorModel)
 from .params import AXES
@@ -73,15 +73,27 @@ class DiscreteModel:
     :param dt: step (s), > 0
     :param chunk: longest window of steps computed at once per axis (memory: a few arrays of
         chunk*3 floats); any value >= 1 gives the same states
+    :param compiled: how axes are run (the same states to rounding, docs/model.md): None
+        (default) the compiled kernel where numba is installed for runs of
+        :data:`~transelevator_ros.core.axis_runs.COMPILED_MIN_STEPS` or more (and every run
+        once it is loaded), else the numpy path; True the compiled kernel always
+        (:class:`ModelError` without numba); False the numpy path always
     """
 
-    def __init__(self, model: TranselevatorModel, dt: float, chunk: int = 8192):
+    def __init__(self, model: TranselevatorModel, dt: float, chunk: int = 8192,
+                 compiled: Optional[bool] = None):
         if not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0.0:
             raise ModelError(f'step dt must be a positive finite number of seconds, got {dt!r}')
         if dt > 1.0:
             raise ModelError(f'step dt = {dt!r} s is longer than the 1 s this model supports')
         if int(chunk) < 1:
             raise ModelError(f'chunk must be >= 1, got {chunk!r}')
+        if compiled not in (None, True, False):
+            raise ModelError(f'compiled must be None, True or False, got {compiled!r}')
+        if compiled and compiled_kernel() is None:
+            raise ModelError(f'compiled=True needs the compiled kernel: {compiled_failure()} '
+                             f'(pip install numba, or compiled=None)')
+        self.compiled = compiled
         self.model = model
         self.dt = float(dt)
         self.chunk = int(chunk)
@@ -237,7 +249,7 @@ class DiscreteModel:
             raise ModelError(f'number of steps must be >= 0, got {n}')
         out = np.empty((n, N_STATES))
         if n and not (n <= SHORT_RUN and self._short_run(x, u, n, out)):
-            run_axes(self._runners, x, np.broadcast_to(u, (n, N_INPUTS)), out)
+            run_axes(self._runners, x, np.broadcast_to(u, (n, N_INPUTS)), out, self.compiled)
         return out
 
     def simulate(self, x0, inputs) -> np.ndarray:
@@ -261,5 +273,5 @@ class DiscreteModel:
         out = np.empty((steps + 1, N_STATES))
         out[0] = x
         if steps:
-            run_axes(self._runners, x, inputs, out[1:])
+            run_axes(self._runners, x, inputs, out[1:], self.compiled)
         return out
