@@ -18,8 +18,9 @@ Steps/s of the model core per input pattern, against baselines measured in the s
 ``python bench/bench_model.py [--steps 1000000] [--rounds 3]`` prints, for four input
 patterns (the paper's constant 14 10 4 V; reversed every 2 s; random every 50 ms; changing
 every step, a sine plus noise as a 1 kHz controller would send), the steps/s of
-``DiscreteModel.simulate`` (exact ZOH with end stops) by its compiled kernel ("package",
-numba) and by its numpy path ("numpy path", ``compiled=False``), and of three baselines on
+``DiscreteModel.simulate`` (exact ZOH with end stops) by its compiled kernel ("compiled",
+``compiled=True``, numba) and by its numpy path ("numpy path", ``compiled=False``; the
+default below 2,000,000 steps), and of three baselines on
 the same inputs: a plain per-step numpy loop of ``x = Ad x + Bd u + Fd`` (no stops),
 ``scipy.signal.dlsim`` and, when installed, python-control's ``forced_response`` (both
 without stops).  Each round measures everything once, in turn; the table gives the range
@@ -124,15 +125,15 @@ def main():
         for name, inputs in patterns.items():
             runs, measured = {}, {}
             # tables are built inside the timing: a new model per run
-            for method, flag in (('package', None), ('numpy path', False)):
+            for method, flag in (('compiled', True), ('numpy path', False)):
                 discrete = DiscreteModel(model, DT, compiled=flag)
                 measured[method] = rate(
                     lambda: runs.__setitem__(method, discrete.simulate(x0, inputs)),
                     args.steps)
-                if method == 'package':
+                if method == 'compiled':
                     events[name] = (discrete.event_steps,
                                     [runner.event_steps for runner in discrete._runners])
-            error = np.abs(runs['package'] - runs['numpy path'])
+            error = np.abs(runs['compiled'] - runs['numpy path'])
             agreement[name] = [error[:, j::3].max() for j in range(3)]
             measured.update({label: rate(function, steps) for label, (function, steps)
                              in baselines(discrete, x0, inputs, loop_steps,
@@ -143,25 +144,25 @@ def main():
                      value / measured['scipy.signal.dlsim']))
     print(f'3-axis runs, dt = {DT} s, {args.steps} steps per pattern, {args.rounds} rounds '
           f'(ranges over rounds; ratios within a round)')
-    if compiled:
-        print(f'package = the compiled kernel (numba), loaded once in {load_s:.2f} s before '
-              f'the rounds; numpy path = compiled=False')
-    else:
-        print(f'package = the numpy path: {compiled_failure()} (pip install numba)')
+    if not compiled:
+        raise SystemExit(f'the compiled kernel is not available: {compiled_failure()} '
+                         f'(pip install numba)')
+    print(f'compiled = DiscreteModel(compiled=True), the kernel loaded once in {load_s:.2f} s '
+          f'before the rounds; numpy path = compiled=False')
     print(f'{"method":<28}{"steps/s":>24}{"x numpy loop":>16}{"x dlsim":>14}')
     worst = np.inf
     for (name, method), values in results.items():
-        if method == 'package':
+        if method == 'compiled':
             total, per_axis = events[name]
             q, v, i = agreement[name]
             print(f'{name} ({total} event steps; x z y: {per_axis[0]}, {per_axis[1]}, '
-                  f'{per_axis[2]}; package - numpy path: |q| {q:.1e} m, |v| {v:.1e} m/s, '
+                  f'{per_axis[2]}; compiled - numpy path: |q| {q:.1e} m, |v| {v:.1e} m/s, '
                   f'|i| {i:.1e} A)')
         values = np.array(values)
         low, high = values.min(axis=0), values.max(axis=0)
         print(f'  {method:<26}{low[0]:>11,.0f}-{high[0]:<12,.0f}{low[1]:>7.1f}-{high[1]:<8.1f}'
               f'{low[2]:>6.1f}-{high[2]:<7.1f}')
-        if method == 'package':
+        if method == 'compiled':
             worst = min(worst, low[1])
     if control is None:
         print('(python-control not installed: pip install control for its baseline)')

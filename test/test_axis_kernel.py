@@ -14,14 +14,16 @@
 
 """The compiled per-axis kernel (numba) against the reference path, Python steps and fallbacks."""
 
+from hypothesis import given, HealthCheck, settings, strategies as st
 from legacy_discrete import DiscreteModel as LegacyModel
 import numpy as np
 import pytest
 from test_model_exactness import DT, patterns
+from test_model_properties import fraction, FUZZ_EXAMPLES, params_strategy, voltage
 
 from transelevator_ros.core import axis_runs
 from transelevator_ros.core.discrete import DiscreteModel
-from transelevator_ros.core.model import ModelError, TranselevatorModel
+from transelevator_ros.core.model import FREE, ModelError, TranselevatorModel
 from transelevator_ros.core.params import TranselevatorParams
 
 
@@ -110,18 +112,74 @@ def test_without_numba_compiled_true_is_refused_and_the_numpy_path_runs(monkeypa
         states, DiscreteModel(model, DT, compiled=False).simulate(x0, inputs))
 
 
-def test_a_run_of_compiled_min_steps_loads_the_kernel_and_shorter_ones_do_not(monkeypatch):
+def test_runs_of_compiled_min_steps_take_the_kernel_and_shorter_ones_the_numpy_path(monkeypatch):
     monkeypatch.setattr(axis_runs, '_KERNEL', {})   # as in a new process
     monkeypatch.setattr(axis_runs, 'COMPILED_MIN_STEPS', 1000)
     model = TranselevatorModel()
     x0 = model.initial_state((0.1, 0.0, 0.05))
     DiscreteModel(model, DT).simulate(x0, np.full((999, 3), 4.0))
     assert axis_runs.compiled_kernel(load=False) is None
-    DiscreteModel(model, DT).simulate(x0, np.full((1000, 3), 4.0))
+    long_run = DiscreteModel(model, DT).simulate(x0, np.full((1000, 3), 4.0))
     assert axis_runs.compiled_kernel(load=False) is not None
     assert axis_runs.compiled_failure() is None
+    np.testing.assert_array_equal(
+        long_run, DiscreteModel(model, DT, compiled=True).simulate(x0, np.full((1000, 3), 4.0)))
+    # loaded or not, a shorter run takes the numpy path: its bits do not depend on the process
+    inputs = patterns(5)['changing every step'][:999]
+    np.testing.assert_array_equal(
+        DiscreteModel(model, DT).simulate(x0, inputs),
+        DiscreteModel(model, DT, compiled=False).simulate(x0, inputs))
 
 
 def test_compiled_must_be_none_true_or_false():
     with pytest.raises(ModelError, match='compiled must be None, True or False'):
         DiscreteModel(TranselevatorModel(), DT, compiled='yes')
+
+
+@settings(max_examples=FUZZ_EXAMPLES, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(flat=params_strategy, fractions=st.tuples(fraction, fraction, fraction),
+       voltages=st.lists(st.tuples(voltage, voltage, voltage), min_size=1, max_size=4),
+       dt=st.sampled_from([1e-5, 1e-4, 1e-3, 1e-2, 0.1]),
+       steps=st.integers(1, 60))
+def test_any_accepted_run_of_the_kernel_stays_in_travel_and_follows_python_s_steps(
+        flat, fractions, voltages, dt, steps):
+    model = TranselevatorModel(TranselevatorParams.from_flat(flat))
+    compiled = DiscreteModel(model, dt, compiled=True)
+    x0 = model.initial_state([f * q for f, q in zip(fractions, model.upper_bounds)])
+    inputs = np.repeat(np.array(voltages), steps, axis=0)
+    states = compiled.simulate(x0, inputs)
+    assert np.all(np.isfinite(states))
+    positions = states[:, 0::3]
+    assert np.all(positions >= 0.0) and np.all(positions <= model.upper_bounds)
+    for state in states[1:]:
+        for k, mode in enumerate(compiled.modes(state)):
+            if mode != FREE:
+                assert state[3 * k + 1] == 0.0
+    reference = np.empty_like(states)   # Python's event solver at every step
+    reference[0] = x0
+    for k in range(inputs.shape[0]):
+        reference[k + 1] = compiled.event_step(reference[k], inputs[k])
+    # natural sizes: the travel, and the terminal speed and held current under the run's
+    # largest voltage (a velocity of a few 1e-8 m/s under 5 kV is a difference of big terms)
+    largest = max(np.abs(inputs).max(), 1.0)
+    scale = np.array([[ax.travel, largest / (ax.back_emf_constant * ax.transmission),
+                       largest / ax.resistance] for ax in model.params.axes]).ravel()
+    scale = np.maximum(scale, np.abs(reference).max(axis=0))
+    assert np.all(np.abs(states - reference) <= 1e-9 * scale)
+
+
+def test_a_held_axis_whose_release_lies_beyond_700_time_constants_stays_held():
+    # found by the property above: a held current of 77 A on the upper stop of y (no
+    # gravity, balance 0) under -5e-324 V leaves only after ln(77 / 5e-324) = 748 time
+    # constants; the ratio in the release time underflowed to 0 and math.log raised
+    params = TranselevatorParams().with_flat({
+        'y.inductance': 1.0, 'y.motor_resistance': 1.0, 'y.circuit_resistance': 0.0,
+        'y.torque_constant': 1.0, 'y.back_emf_constant': 1.0, 'y.mass': 1.0,
+        'y.pot_max_angle': 1.0, 'y.travel': 1.0})
+    model = TranselevatorModel(params)
+    discrete = DiscreteModel(model, 0.1)
+    q, v, i = discrete.axis_event_step(2, 1.0, 0.0, 77.06751784981932, -5e-324, 3.6e-5)
+    assert (q, v) == (1.0, 0.0)
+    assert i == pytest.approx(77.06751784981932 * np.exp(-3.6e-5), rel=1e-12)
+    assert discrete.modes(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, q, v, i]))[2] != FREE

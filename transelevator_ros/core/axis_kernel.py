@@ -17,7 +17,7 @@ One axis stepped in machine code (numba), events included, as the Python event s
 
 Optional: this module imports numba, and only
 :func:`~transelevator_ros.core.axis_runs.compiled_kernel` imports this module (for long runs,
-or once it is loaded).  Without numba the core runs its numpy path (:mod:`.axis_runs`), with
+or where asked for).  Without numba the core runs its numpy path (:mod:`.axis_runs`), with
 the same results to rounding.  numba keeps the machine code in its cache (``__pycache__``
 beside this file, or ``NUMBA_CACHE_DIR``), so only the first process compiles it.
 
@@ -194,9 +194,11 @@ def _event_step(p, q, v, i, u, duration):
             held_current = u / p[RESISTANCE]
             leaves = held_current > balance if mode == HELD_LOWER else held_current < balance
             t_release = math.inf
-            if leaves:
-                t_release = 0.0 if i == balance else (
-                    -math.log((balance - held_current) / (i - held_current)) / rate)
+            if leaves and i == balance:
+                t_release = 0.0
+            elif leaves:
+                ratio = (balance - held_current) / (i - held_current)
+                t_release = -math.log(ratio) / rate if ratio > 0.0 else math.inf
             if t_release >= remaining:
                 i = held_current + (i - held_current) * math.exp(-rate * remaining)
                 remaining = 0.0

@@ -40,7 +40,7 @@ next window starts there; windows double while no event occurs.  Where events ar
 axis chattering on a stop), step by step in Python floats, events included, until
 :data:`SCALAR_RUN` steps pass without one.
 
-Where numba is installed, :func:`run_axes` runs long runs (and every run once loaded) with
+Where numba is installed, :func:`run_axes` runs long runs (or every run, when asked) with
 the compiled step-by-step kernel of :mod:`.axis_kernel` instead (:func:`compiled_kernel`):
 the recursion of the bursts over the whole run, events in machine code too.
 """
@@ -76,9 +76,9 @@ BURST = 128
 """Longest step-by-step burst (steps written at once; a dense run takes several)."""
 
 COMPILED_MIN_STEPS = 2_000_000
-"""Steps of a run from which the compiled kernel is loaded if not yet loaded (importing numba
-and loading its cached code take about 0.5 s once a process, which the kernel wins back
-over about 10^6 steps with events every few steps and 7 x 10^6 with none)."""
+"""Steps of a run from which the compiled kernel runs it by default (importing numba and
+loading its cached code take about 0.5 s once a process, which the kernel wins back over
+about 10^6 steps with events every few steps and 7 x 10^6 with none)."""
 
 _KERNEL_LOCK = threading.Lock()
 _KERNEL: Dict[str, object] = {}
@@ -461,13 +461,12 @@ def run_axes(runners: List[AxisRunner], x0: np.ndarray, inputs: np.ndarray,
     Run every axis of ``x0`` (9,) under ``inputs`` (N, 3) into ``out`` (N, 9).
 
     :param compiled: True: the compiled kernel (loaded if needed; the caller checked that
-        numba is there); False: the numpy path; None: the kernel if loaded, or if the run
-        has :data:`COMPILED_MIN_STEPS` or more and numba is installed
+        numba is there); False: the numpy path; None: the kernel if the run has
+        :data:`COMPILED_MIN_STEPS` or more and numba is installed, else the numpy path (by
+        the run's length alone, so that a run gives the same bits in every process)
     """
     steps = inputs.shape[0]
-    if compiled is None:
-        compiled = compiled_kernel(load=steps >= COMPILED_MIN_STEPS) is not None
-    elif compiled:
+    if compiled or (compiled is None and steps >= COMPILED_MIN_STEPS):
         compiled = compiled_kernel() is not None
     states = np.empty((steps, 3))   # contiguous: products write whole blocks
     for k, runner in enumerate(runners):

@@ -175,8 +175,11 @@ class AxisSimulator:
                 # held: a(t) = held_a + (a0 - held_a) exp(-a1 t); it leaves where a crosses 0
                 leaves = held_a > 0.0 if mode == HELD_LOWER else held_a < 0.0
                 t_release = math.inf
-                if leaves:
-                    t_release = 0.0 if a == 0.0 else -math.log(-held_a / (a - held_a)) / a1
+                if leaves and a == 0.0:
+                    t_release = 0.0
+                elif leaves:   # a ratio that underflows to 0: no release within the step
+                    ratio = -held_a / (a - held_a)
+                    t_release = -math.log(ratio) / a1 if ratio > 0.0 else math.inf
                 if t_release >= remaining:
                     a = held_a + (a - held_a) * math.exp(-a1 * remaining)
                     remaining = 0.0

@@ -74,9 +74,9 @@ class DiscreteModel:
     :param chunk: longest window of steps computed at once per axis (memory: a few arrays of
         chunk*3 floats); any value >= 1 gives the same states
     :param compiled: how axes are run (the same states to rounding, docs/model.md): None
-        (default) the compiled kernel where numba is installed for runs of
-        :data:`~transelevator_ros.core.axis_runs.COMPILED_MIN_STEPS` or more (and every run
-        once it is loaded), else the numpy path; True the compiled kernel always
+        (default) the compiled kernel for runs of
+        :data:`~transelevator_ros.core.axis_runs.COMPILED_MIN_STEPS` or more where numba is
+        installed, else the numpy path; True the compiled kernel always
         (:class:`ModelError` without numba); False the numpy path always
     """
 

@@ -378,9 +378,13 @@ class AxisStops:
         balance = self.balance
         leaves = (held_current > balance) if mode == HELD_LOWER else (held_current < balance)
         t_release = math.inf
-        if leaves:
-            t_release = 0.0 if i == balance else (
-                -math.log((balance - held_current) / (i - held_current)) / self.rate)
+        if leaves and i == balance:
+            t_release = 0.0
+        elif leaves:
+            # a ratio that underflows to 0 (a held current a few 1e-324 A past the balance)
+            # is a release after more than 700 time constants: none within the step
+            ratio = (balance - held_current) / (i - held_current)
+            t_release = -math.log(ratio) / self.rate if ratio > 0.0 else math.inf
         if t_release >= remaining:
             return held_current + (i - held_current) * math.exp(-self.rate * remaining), None
         return balance, t_release
