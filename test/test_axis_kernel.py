@@ -18,8 +18,9 @@ from hypothesis import given, HealthCheck, settings, strategies as st
 from legacy_discrete import DiscreteModel as LegacyModel
 import numpy as np
 import pytest
-from test_model_exactness import DT, patterns
-from test_model_properties import fraction, FUZZ_EXAMPLES, params_strategy, voltage
+from test_model_exactness import DT, patterns, unit_fork
+from test_model_properties import (assert_finite_in_travel_and_held_still, fraction,
+                                   FUZZ_EXAMPLES, params_strategy, voltage)
 
 from transelevator_ros.core import axis_runs
 from transelevator_ros.core.discrete import DiscreteModel
@@ -84,11 +85,7 @@ def test_the_compiled_loop_does_the_arithmetic_of_its_python_source():
 
 def test_an_axis_without_the_real_closed_form_takes_its_events_in_python():
     # R/L = 2, km/m = 1, kb thmax/(L qmax) = 1 on y: coincident poles, expm for the events
-    params = TranselevatorParams().with_flat({
-        'y.inductance': 1.0, 'y.motor_resistance': 2.0, 'y.circuit_resistance': 0.0,
-        'y.torque_constant': 1.0, 'y.back_emf_constant': 1.0, 'y.mass': 1.0,
-        'y.pot_max_angle': 1.0, 'y.travel': 1.0})
-    model = TranselevatorModel(params)
+    model = TranselevatorModel(unit_fork(2.0))
     inputs = patterns(9)['reversed every 2 s'][:12000]
     x0 = model.initial_state((0.1, 0.0, 0.5))
     compiled = DiscreteModel(model, DT, compiled=True)
@@ -149,13 +146,7 @@ def test_any_accepted_run_of_the_kernel_stays_in_travel_and_follows_python_s_ste
     x0 = model.initial_state([f * q for f, q in zip(fractions, model.upper_bounds)])
     inputs = np.repeat(np.array(voltages), steps, axis=0)
     states = compiled.simulate(x0, inputs)
-    assert np.all(np.isfinite(states))
-    positions = states[:, 0::3]
-    assert np.all(positions >= 0.0) and np.all(positions <= model.upper_bounds)
-    for state in states[1:]:
-        for k, mode in enumerate(compiled.modes(state)):
-            if mode != FREE:
-                assert state[3 * k + 1] == 0.0
+    assert_finite_in_travel_and_held_still(compiled, states)
     reference = np.empty_like(states)   # Python's event solver at every step
     reference[0] = x0
     for k in range(inputs.shape[0]):
@@ -173,11 +164,7 @@ def test_a_held_axis_whose_release_lies_beyond_700_time_constants_stays_held():
     # found by the property above: a held current of 77 A on the upper stop of y (no
     # gravity, balance 0) under -5e-324 V leaves only after ln(77 / 5e-324) = 748 time
     # constants; the ratio in the release time underflowed to 0 and math.log raised
-    params = TranselevatorParams().with_flat({
-        'y.inductance': 1.0, 'y.motor_resistance': 1.0, 'y.circuit_resistance': 0.0,
-        'y.torque_constant': 1.0, 'y.back_emf_constant': 1.0, 'y.mass': 1.0,
-        'y.pot_max_angle': 1.0, 'y.travel': 1.0})
-    model = TranselevatorModel(params)
+    model = TranselevatorModel(unit_fork(1.0))
     discrete = DiscreteModel(model, 0.1)
     q, v, i = discrete.axis_event_step(2, 1.0, 0.0, 77.06751784981932, -5e-324, 3.6e-5)
     assert (q, v) == (1.0, 0.0)

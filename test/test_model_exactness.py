@@ -136,13 +136,17 @@ def test_the_closed_form_motion_equals_expm_over_any_part_of_a_step(axis):
                                    atol=1e-14)
 
 
-def test_the_closed_form_is_refused_where_it_would_lose_digits_and_expm_is_used():
-    # R/L = 2, km/m = 1, kb thmax/(L qmax) = 1: the two poles of (v, i) coincide at -1
-    params = TranselevatorParams().with_flat({
-        'y.inductance': 1.0, 'y.motor_resistance': 2.0, 'y.circuit_resistance': 0.0,
+def unit_fork(resistance: float) -> TranselevatorParams:
+    """Table 1 with a fork of unit L, km, kb, m, thmax and travel, and motor resistance R."""
+    return TranselevatorParams().with_flat({
+        'y.inductance': 1.0, 'y.motor_resistance': resistance, 'y.circuit_resistance': 0.0,
         'y.torque_constant': 1.0, 'y.back_emf_constant': 1.0, 'y.mass': 1.0,
         'y.pot_max_angle': 1.0, 'y.travel': 1.0})
-    model = TranselevatorModel(params)
+
+
+def test_the_closed_form_is_refused_where_it_would_lose_digits_and_expm_is_used():
+    # R/L = 2, km/m = 1, kb thmax/(L qmax) = 1: the two poles of (v, i) coincide at -1
+    model = TranselevatorModel(unit_fork(2.0))
     matrix = model.augmented_axis_matrix(2, FREE)
     motion = FreeMotion(matrix, DT, 1.0)
     assert motion.lambdas[0] == motion.lambdas[1] == -1.0

@@ -69,10 +69,14 @@ def test_any_accepted_run_stays_finite_inside_the_travel_and_held_axes_are_still
     discrete = DiscreteModel(model, dt)
     x0 = model.initial_state([f * q for f, q in zip(fractions, model.upper_bounds)])
     inputs = np.repeat(np.array(voltages), steps, axis=0)
-    states = discrete.simulate(x0, inputs)
+    assert_finite_in_travel_and_held_still(discrete, discrete.simulate(x0, inputs))
+
+
+def assert_finite_in_travel_and_held_still(discrete, states):
+    """Assert every state is finite, inside the travel, and still where an axis is held."""
     assert np.all(np.isfinite(states))
     positions = states[:, 0::3]
-    assert np.all(positions >= 0.0) and np.all(positions <= model.upper_bounds)
+    assert np.all(positions >= 0.0) and np.all(positions <= discrete.model.upper_bounds)
     for state in states[1:]:
         for k, mode in enumerate(discrete.modes(state)):
             if mode != FREE:

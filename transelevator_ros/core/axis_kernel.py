@@ -42,6 +42,7 @@ import math
 import numba
 import numpy as np
 
+from . import stop_events
 from .model import FREE, HELD_LOWER, HELD_UPPER
 from .stop_events import (AxisStops, EPS, MAX_EVENTS_PER_STEP, POSITION_TOLERANCE,
                           TIME_TOLERANCE)
@@ -117,16 +118,8 @@ def _at(p, q, v_eq, i_eq, alpha1, alpha2, t):
             i_eq + ((l1 * term1 + l2 * term2) / p[MA]))
 
 
-@JIT
-def _first_guess(f0, f_end, rate0, curve0, duration):
-    """:func:`~transelevator_ros.core.stop_events._first_guess`."""
-    secant = duration * f0 / (f0 - f_end) if f_end != f0 else 0.5 * duration
-    sign = 1.0 if f0 > 0.0 else -1.0
-    w, b = rate0 * sign, curve0 * sign
-    disc = w * w - 2.0 * b * f0 * sign
-    denominator = -w + math.sqrt(disc) if disc >= 0.0 else 0.0
-    guess = 2.0 * f0 * sign / denominator if denominator > 0.0 else -1.0
-    return guess if 0.0 < guess < duration else secant
+_first_guess = JIT(stop_events._first_guess)
+"""The first guess of ``FreeMotion._real_stop_time``, compiled from its Python source."""
 
 
 @JIT
