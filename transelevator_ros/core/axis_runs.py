@@ -101,6 +101,9 @@ def compiled_kernel(load: bool = True):
             except ImportError as error:   # optional dependency: pip install numba
                 _KERNEL['failure'] = f'numba is not installed ({error})'
                 return None
+            except Exception as error:   # noqa: B902 - e.g. no writable cache directory
+                _KERNEL['failure'] = f'numba could not load the axis kernel ({error})'
+                return None
             try:   # compile, or load from numba's cache, now rather than in a run
                 axis_kernel.run_axis(np.zeros(axis_kernel.N_PARAMETERS), 0.0, 0.0, 0.0,
                                      np.zeros(1), np.zeros((1, 3)), 0)
