@@ -92,6 +92,8 @@ class ValidatorNode(PhasesMixin, TopicsMixin, Node):
         self.schedule: Optional[DriveSchedule] = None
         self.setup_error: Optional[str] = None
         self.phase = 'setup'
+        self.messages_taken = 0
+        """Messages taken from the readers so far (:func:`drain` watches it)."""
         self.last_message_wall = self.phase_started = self.last_window_message = \
             time.monotonic()
         self.known_gids: Optional[set] = None
@@ -264,6 +266,26 @@ class ValidatorNode(PhasesMixin, TopicsMixin, Node):
         return status
 
 
+DRAIN_LIMIT_S = 2.0
+"""Longest time a stop request spends taking the messages the readers already hold."""
+
+
+def drain(executor, node: ValidatorNode) -> None:
+    """
+    Take the messages the readers already hold before a stop: what was delivered is kept.
+
+    A sample the simulator published before the signal may sit in a reader, not yet taken
+    (a process behind on a loaded machine); spinning without waiting takes one callback at a
+    time, until three in a row take no message or :data:`DRAIN_LIMIT_S` passes.
+    """
+    deadline = time.monotonic() + DRAIN_LIMIT_S
+    idle = 0
+    while idle < 3 and time.monotonic() < deadline:
+        before = node.messages_taken
+        executor.spin_once(timeout_sec=0.0)
+        idle = idle + 1 if node.messages_taken == before else 0
+
+
 def make_executor(node: ValidatorNode, context=None):
     """Create the executor named by the node's ``executor`` parameter."""
     if node.cfg.get('executor') == 'events':
@@ -277,8 +299,9 @@ def main(args=None):
     Run the validator until its duration ends or SIGINT/SIGTERM; return the exit status.
 
     rclpy's own signal handlers are replaced by ones that only set a flag, so that a signal
-    never interrupts a bag write or the bag's close: the loop then ends within 50 ms, the
-    bag is closed and the report written in ``finally``.  Further signals change nothing
+    never interrupts a bag write or the bag's close: the loop then takes what its readers
+    already hold (:func:`drain`, at most 2 s) and ends, the bag is closed and the report
+    written in ``finally``.  Further signals change nothing
     (SIGKILL is the way to end a hung process; see
     :func:`transelevator_ros.core.bagio.recover_bag`).
     """
@@ -309,6 +332,7 @@ def main(args=None):
             while rclpy.ok() and not node.finished:
                 executor.spin_once(timeout_sec=0.05)
                 if node.stop_requested and not node.finished:
+                    drain(executor, node)
                     node._finish_phase('stop requested (signal)')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

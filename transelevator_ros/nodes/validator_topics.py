@@ -103,6 +103,7 @@ class TopicsMixin:
         """Write a message to the bag; return its receive time (ns, ROS clock)."""
         now = self.get_clock().now().nanoseconds
         self.last_message_wall = time.monotonic()
+        self.messages_taken += 1
         if self.bag is not None:
             try:
                 self.bag.write(self.channels[topic], now, raw)
