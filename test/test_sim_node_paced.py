@@ -115,7 +115,9 @@ def test_non_finite_commands_are_ignored_and_huge_ones_clamped(transelevator_sim
         for value in values:
             sim.send_axis('y', value)
         sim.wait_for(lambda: sim.latest_applied[2] == expect, sim_timeout=5.0)
-        return sim.next_diagnostic_status('axis y')[0]
+        # a status from the simulated time the record says the command applied on: one
+        # stamped at the latest sample may predate it (the record can arrive first)
+        return sim.next_diagnostic_status('axis y', since=sim.applied[-1].t)[0]
 
     assert float(applied_after(3.0, expect=3.0)['input voltage [V]']) == 3.0
     values = applied_after(math.nan, math.inf, -math.inf, 1e308, expect=5.0)
