@@ -24,6 +24,9 @@ sim_node's own ``robot_description`` is switched off; with ``robot_state_publish
 sim_node publishes the description of its actual parameters (tick "crane" under Markers in
 RViz then: there is no TF).  Needs a full ROS 2 Jazzy (launch_ros, robot_state_publisher,
 rviz2).
+
+``ros2 launch`` exits 1 when sim_node exits non-zero before the launch is shut down (a bad
+params file, say); otherwise 0 (docs/exit-codes.md).
 """
 
 import os
@@ -31,10 +34,12 @@ import os
 from ament_index_python.packages import (get_package_prefix, get_package_share_directory,
                                          PackageNotFoundError)
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler
 from launch.conditions import IfCondition
+from launch.event_handlers import OnProcessExit
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from transelevator_ros.core.exit_codes import LaunchFailure, service_failure
 
 PACKAGE = 'transelevator_ros'
 SHARE = get_package_share_directory(PACKAGE)
@@ -74,8 +79,15 @@ def require(package: str, argument: str) -> None:
                            f'{argument}:=false') from None
 
 
+def on_sim_exit(event, context):
+    """Fail the launch (exit 1) when sim_node exits non-zero before a shutdown."""
+    failure = service_failure('sim_node', event.returncode, context.is_shutdown)
+    if failure is not None:
+        raise LaunchFailure(failure)
+
+
 def crane_nodes(context):
-    """Return sim_node, robot_state_publisher and RViz as the arguments ask."""
+    """Return sim_node (and its exit handler), robot_state_publisher and RViz as asked."""
     namespace = LaunchConfiguration('namespace').perform(context)
     sim_time = truthy(context, 'use_sim_time')
     with_publisher = truthy(context, 'robot_state_publisher')
@@ -88,6 +100,8 @@ def crane_nodes(context):
                   parameters=[LaunchConfiguration('params_file'),
                               {'use_sim_time': sim_time,
                                'publish_robot_description': not with_publisher}])]
+    nodes.append(RegisterEventHandler(OnProcessExit(target_action=nodes[0],
+                                                    on_exit=on_sim_exit)))
     if with_publisher:
         with open(LaunchConfiguration('urdf').perform(context), encoding='utf-8') as handle:
             description = handle.read()

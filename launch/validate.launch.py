@@ -32,6 +32,7 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
+from transelevator_ros.core.exit_codes import LaunchFailure, result_failure, service_failure
 
 PACKAGE = 'transelevator_ros'
 PARAMS_FILE = os.path.join(get_package_share_directory(PACKAGE), 'config',
@@ -47,6 +48,33 @@ ARGUMENTS = (
     ('output_dir', '', 'report directory (empty: ./validation_<UTC time>)'),
     ('max_rmse_y', '0.0', 'V: the validator fails above it (0 = no threshold)'),
 )
+
+
+def exit_handlers(sim, validator):
+    """
+    Return the handlers that end the launch with the validator, failing as it fails.
+
+    launch returns 1 only when a handler raises (:mod:`transelevator_ros.core.exit_codes`).
+    """
+    validator_ended = []
+
+    def on_validator_exit(event, context):
+        validator_ended.append(event.returncode)
+        failure = result_failure('validator_node', event.returncode)
+        if failure is not None:
+            raise LaunchFailure(failure)
+        return [EmitEvent(event=Shutdown(reason='the validator finished'))]
+
+    def on_sim_exit(event, context):
+        failure = service_failure('sim_node', event.returncode, context.is_shutdown,
+                                  needed=not validator_ended)
+        if failure is not None:
+            raise LaunchFailure(failure)
+        return None
+
+    return [RegisterEventHandler(OnProcessExit(target_action=validator,
+                                               on_exit=on_validator_exit)),
+            RegisterEventHandler(OnProcessExit(target_action=sim, on_exit=on_sim_exit))]
 
 
 def generate_launch_description():
@@ -70,7 +98,4 @@ def generate_launch_description():
     return LaunchDescription(
         [DeclareLaunchArgument(name, default_value=default, description=description)
          for name, default, description in ARGUMENTS]
-        + [sim, validator,
-           RegisterEventHandler(OnProcessExit(
-               target_action=validator,
-               on_exit=[EmitEvent(event=Shutdown(reason='the validator finished'))]))])
+        + [sim, validator] + exit_handlers(sim, validator))

@@ -238,9 +238,11 @@ def test_sigterm_while_driving_stops_the_crane_and_reports_what_was_recorded(tmp
                 watcher.close()
     finally:
         stop_process(process)
-    assert code == 0, output.text()
+    # an interrupted run says so (issue 26): status interrupted, exit 3, not ok/0
+    assert code == 3, output.text()
     report = read_report(out)
-    assert report['interrupted'] is True and report['status'] == 'ok'
+    assert report['interrupted'] is True and report['status'] == 'interrupted'
+    assert 'status: interrupted (exit 3); interrupted by a signal after' in output.text()
     assert 0.4 < report['window']['duration_s'] < 600.0
     messages, counts = read_bag(out / 'bag')
     assert counts['/joint_states'] == report['messages']['/joint_states']['received'] > 0

@@ -69,10 +69,11 @@ def test_the_bag_holds_every_message_the_simulator_published_and_survives_sigint
     # nobody commanded: the simulator's one applied record (0 V at its start, VOLATILE)
     # reaches the validator only if it matched that publisher before the record went out, a
     # matter of discovery time (it did beside two busy loops). With the record e_u is
-    # scored (exit 0); without it e_u is missing (exit 2)
+    # scored (exit 3, interrupted: issue 26); without it e_u is missing (exit 2)
     applied = messages.get('/applied_voltages', [])
     if applied:
-        assert code == 0, output.text()
+        assert code == 3, output.text()
+        assert report['status'] == 'interrupted'
         assert [(m.vector.x, m.vector.y, m.vector.z) for _, m in applied] == [(0.0, 0.0, 0.0)]
         assert report['rmse_u'] is not None and report['missing'] == []
     else:

@@ -23,6 +23,11 @@ published without replacing: each file is written beside its target under a temp
 and linked to its name only if that name is still free (``os.link`` fails on an existing
 name), so two runs racing for one directory, a full disk or a crash leave every earlier file
 byte-identical; at worst a temporary ``.name.*`` file is left.
+
+The tools (``transelevator simulate --output``, ``identify``, ``excite``, ``analyze
+--json``) check their output files with :func:`check_new_files` before any long
+computation: an existing file is refused unless ``--overwrite`` is given (the one flag of
+every tool), and a directory that does not exist or cannot be written is said at once.
 """
 
 import os
@@ -101,3 +106,31 @@ def publish(target, write: Callable[[IO], None], binary: bool = False) -> None:
                              ) from None
     finally:
         Path(temporary).unlink(missing_ok=True)
+
+
+OVERWRITE_FLAG = '--overwrite'
+"""The one command-line flag with which every tool replaces existing output files."""
+
+
+def check_new_files(paths: Sequence, overwrite: bool = False) -> None:
+    """
+    Check that each output file of ``paths`` can be written, before the work that makes it.
+
+    :param overwrite: an existing file may be replaced
+    :raises OutputDirError: a file exists (without ``overwrite``), or its directory is
+        missing or not writable (one line naming the file and what to do)
+    """
+    for raw in paths:
+        path = Path(raw).expanduser()
+        if os.path.lexists(path) and not overwrite:
+            raise OutputDirError(f'{path} exists: not overwriting (pass {OVERWRITE_FLAG} to '
+                                 'replace it, or choose another name)')
+        directory = path.parent if str(path.parent) else Path('.')
+        if not directory.is_dir():
+            raise OutputDirError(f'cannot write {path}: directory {directory} does not exist')
+        try:
+            handle, probe = tempfile.mkstemp(prefix='.write-test.', dir=directory)
+            os.close(handle)
+            os.unlink(probe)
+        except OSError as exc:
+            raise OutputDirError(f'cannot write {path}: {exc.strerror}') from None

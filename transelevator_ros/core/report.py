@@ -18,7 +18,9 @@ The validator's report: report.json's content, the exit status and the log table
 Exit status: 0 scored (and within ``max_rmse_y`` if set), 1 ``rmse_y`` above a set
 ``max_rmse_y``, 2 nothing could be scored or the run is incomplete (a bad parameter or
 reference, no simulator, no messages, a simulator restart, a bag or figure that was asked
-for and not written); the report says why.
+for and not written), 3 interrupted by SIGINT/SIGTERM before its duration ended (what was
+recorded is scored, status ``interrupted``); the report says why
+(docs/exit-codes.md).
 """
 
 from dataclasses import dataclass, field
@@ -26,10 +28,10 @@ import json
 from typing import Dict, List, Optional
 
 from . import paper
+from .exit_codes import EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, EXIT_THRESHOLD  # noqa: F401
 from .recording import CLOCK_MISMATCH_NS, CLOCK_OF, Recording
 from .reference import Reference
 
-EXIT_OK, EXIT_THRESHOLD, EXIT_INCOMPLETE = 0, 1, 2
 CHANNELS = {'u': ('U1', 'U2', 'U3'), 'y': ('Y1', 'Y2', 'Y3')}
 
 
@@ -165,7 +167,10 @@ def settle(report: Dict, run: RunFacts, max_rmse_y: float) -> int:
     report['missing'] = run.missing
     report['status'] = 'incomplete' if incomplete else 'ok'
     status = EXIT_INCOMPLETE if incomplete else EXIT_OK
-    if not incomplete and max_rmse_y > 0 and report.get('rmse_y') is not None and \
+    if not incomplete and run.interrupted:
+        report['status'] = 'interrupted'
+        status = EXIT_INTERRUPTED
+    elif not incomplete and max_rmse_y > 0 and report.get('rmse_y') is not None and \
             report['rmse_y'] > max_rmse_y:
         report['status'] = 'threshold_failed'
         status = EXIT_THRESHOLD
@@ -182,8 +187,13 @@ def _fmt(value) -> str:
     return 'n/a' if value is None else f'{value:.4f}'
 
 
-def table(report: Dict, output_dir) -> str:
-    """Return the log table: the paper's numbers beside the computed ones, then status."""
+def table(report: Dict, output_dir, written: bool = True) -> str:
+    """
+    Return the log table: the paper's numbers beside the computed ones, then status.
+
+    The status line says an interruption and, when report.json could not be written
+    (``written`` false), says so instead of naming the directory.
+    """
     table2 = paper.TABLE2_RMSE
     lines = ['', f'{"quantity":<28}{"paper (Table 2 / Fig. 6)":>26}{"computed":>12}',
              f'{"RMSE e_u (eq. 52)":<28}{table2["e_u"]:>26.4f}{_fmt(report["rmse_u"]):>12}',
@@ -200,8 +210,17 @@ def table(report: Dict, output_dir) -> str:
         lines.append(f'drive: {drive.get("protocol", "unknown")} protocol, {drive["schedule"]}, '
                      f'from the reset at simulated time {drive["t0_ns"] / 1e9:.6f} s, '
                      f'{drive.get("commands_sent", 0)} stamped commands')
-    lines.append(f'status: {report["status"]} (exit {report.get("exit_status")}); '
-                 f'report in {output_dir}')
+    interrupted = ''
+    if report.get('interrupted'):
+        recorded = (report.get('window') or {}).get('duration_s')
+        duration = (report.get('parameters') or {}).get('duration')
+        interrupted = '; interrupted by a signal' + (
+            f' after {recorded:.2f} of {duration} s' if recorded is not None
+            and duration is not None else '')
+    where = f'report in {output_dir}' if written else \
+        f'report.json NOT written in {output_dir} (the error is above)'
+    lines.append(f'status: {report["status"]} (exit {report.get("exit_status")})'
+                 f'{interrupted}; {where}')
     lines += [f'missing: {item}' for item in report.get('missing') or []]
     lines += [f'warning: {item}' for item in report.get('warnings') or []]
     lines += [f'restart: {item["topic"]}: {item["reason"]}'

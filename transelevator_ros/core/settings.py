@@ -26,6 +26,7 @@ from typing import Any, Dict, Mapping, NamedTuple, Optional, Tuple
 import yaml
 
 from .model import OUTPUT_MAPS
+from .parameter_names import suggestion
 from .params import flat_parameter_names, ParameterError, TranselevatorParams
 
 PACKAGE_NAME = 'transelevator_ros'
@@ -155,11 +156,14 @@ def read_params_file(path, node_name: str = SIM_NODE_NAME) -> Dict[str, Any]:
     Read the flat ``ros__parameters`` of ``node_name`` (or of ``/**``) from a params file.
 
     Sections for ``/**`` apply first, then the node's own (``name`` or ``/ns/name``).
-    :raises ConfigError: unreadable file, bad YAML, no section for the node
+    :raises ConfigError: unreadable or binary file, bad YAML, no section for the node (the
+        sections found named)
     """
     path = Path(path)
     try:
         text = path.read_text(encoding='utf-8')
+    except UnicodeDecodeError:
+        raise ConfigError(f'parameter file {path}: not a text file (not UTF-8)') from None
     except OSError as exc:
         raise ConfigError(f'cannot read parameter file {path}: {exc.strerror}') from None
     try:
@@ -185,7 +189,9 @@ def read_params_file(path, node_name: str = SIM_NODE_NAME) -> Dict[str, Any]:
         flat.update(_flatten(params))
         found = True
     if not found:
-        raise ConfigError(f'parameter file {path}: no section for node {node_name!r} or /**')
+        listed = ', '.join(str(key) for key in tree) or 'none'
+        raise ConfigError(f'parameter file {path}: no section for node {node_name!r} or /** '
+                          f'(sections found: {listed})')
     return flat
 
 
@@ -203,7 +209,9 @@ def physical_params_from(flat: Mapping[str, Any], source: str = ''
         if name in known:
             physical[name] = value
         elif name not in SIM_SETTINGS and name not in RCL_PARAMETERS:
-            raise ConfigError(f'{where}unknown parameter {name!r}')
+            close = suggestion(name, known | set(SIM_SETTINGS))
+            raise ConfigError(f'{where}unknown parameter {name!r}'
+                              + (f' (did you mean {close}?)' if close else ''))
     output_map = flat.get('output_map', SIM_SETTINGS['output_map'].default)
     if output_map not in OUTPUT_MAPS:
         raise ConfigError(f'{where}output_map must be one of {OUTPUT_MAPS}, got {output_map!r}')

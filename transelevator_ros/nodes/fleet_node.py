@@ -44,6 +44,7 @@ from rclpy.validate_namespace import validate_namespace
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from .fleet_crane import FLEET_WIDE, FleetCrane
+from .parameter_check import applying_files
 from .qos import clock_qos
 from .sim_node import BATCH, FAST_TICK_PERIOD, MAX_TIMER_RATE, TICK_BUDGET
 from .sim_outputs import NS_PER_S, time_msg
@@ -56,6 +57,11 @@ FLEET_NODE_NAME = 'transelevator_fleet'
 MAX_CRANES = 1000
 DEFAULT_CRANES = 4
 DEFAULT_PREFIX = 'aisle'
+
+
+def fleet_parameter_kind(name: str) -> str:
+    """Return what the fleet parameter ``name`` must be, said in a refusal."""
+    return f'an integer in [1, {MAX_CRANES}]' if name == 'cranes' else 'a string'
 
 
 class Fleet:
@@ -98,6 +104,14 @@ class Fleet:
 
     def _declare(self, cranes, prefix):
         node = self.node
+        given = getattr(node, '_parameter_overrides', {})
+        for name, kind in (('cranes', int), ('namespace_prefix', str)):
+            if name in given and type(given[name].value) is not kind:  # noqa: E721 (no bool)
+                raise StartupError(f'{name} must be {fleet_parameter_kind(name)}, got '
+                                   f'{given[name].value!r}')
+        if 'cranes' in given and not 1 <= given['cranes'].value <= MAX_CRANES:
+            raise StartupError(f'cranes must be an integer in [1, {MAX_CRANES}], got '
+                               f'{given["cranes"].value!r}')
         count = node.declare_parameter('cranes', DEFAULT_CRANES, ParameterDescriptor(
             description='number of cranes', read_only=True,
             integer_range=[IntegerRange(from_value=1, to_value=MAX_CRANES, step=1)])).value
@@ -309,8 +323,12 @@ def main(args=None) -> int:
     def build(files: Sequence[str]):
         fleet = Fleet()
         fleets.append(fleet)
-        fleet.node.get_logger().info(fleet.describe(files))
-        return fleet.nodes, fleet.start, fleet.stop
+
+        def start():  # the start line after run's checks, naming the files that applied
+            fleet.node.get_logger().info(fleet.describe(
+                applying_files(fleet.nodes, files, warn=False)))
+            fleet.start()
+        return fleet.nodes, start, fleet.stop
     status = run('fleet_node', FLEET_NODE_NAME, usage, args, build, executor_kind='events')
     return 1 if any(fleet.error is not None for fleet in fleets) else status
 

@@ -46,6 +46,7 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
+from .parameter_check import applying_files
 from .qos import command_qos, schedule_qos
 from .sim_diagnostics import CommandCounters, diagnostics
 from .sim_outputs import SampleOutputs, vector_values
@@ -91,7 +92,7 @@ class TranselevatorSimulator(Node):
         super().__init__(SIM_NODE_NAME, **kwargs)
         try:
             self._start()
-        except StartupError:
+        except (StartupError, KeyboardInterrupt):  # a launch shutdown during start-up
             self.destroy_node()
             raise
 
@@ -472,8 +473,9 @@ def main(args=None) -> int:
     """Run sim_node until SIGINT/SIGTERM (status 0); status 1 if it cannot start, 2 bad usage."""
     def build(files: Sequence[str]):
         node = TranselevatorSimulator()
-        node.get_logger().info(node.describe(files))
-        return [node], None, None
+        # the start line after run's checks, naming only the files that applied
+        return [node], lambda: node.get_logger().info(
+            node.describe(applying_files([node], files, warn=False))), None
     return run('sim_node', SIM_NODE_NAME, usage, args, build)
 
 

@@ -37,6 +37,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from ..core.model import ModelError, OUTPUT_MAPS, TranselevatorModel
+from ..core.parameter_names import unknown_message
 from ..core.params import (flat_parameter_names, flat_parameter_spec, ParameterError,
                            TranselevatorParams)
 from ..core.settings import RCL_PARAMETERS, SIM_SETTINGS
@@ -156,9 +157,7 @@ def declare_all(node: Node, foreign: Sequence[str] = ()) -> None:
     unknown = sorted(name for name in given if name not in known and name not in RCL_PARAMETERS
                      and not name.startswith('qos_overrides.'))
     if unknown:
-        raise StartupError(f'unknown parameter(s) {", ".join(unknown)} (a typo in a params '
-                           f'file?); known: physical {", ".join(flat_parameter_names())} and '
-                           f'settings {", ".join(SIM_SETTINGS)}')
+        raise StartupError(unknown_message(unknown, known) + ' (sim_node --help lists them)')
     for entry in table:
         value = entry.default
         if entry.name in given:

@@ -14,6 +14,7 @@
 
 """Executors, the spin loop and the ``main`` shared by the package's node executables."""
 
+import signal
 import sys
 from typing import Callable, Iterable, List, Optional, Sequence
 
@@ -23,6 +24,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
+from .parameter_check import applying_files, refuse_unknown
 from .sim_parameters import StartupError
 
 EXECUTORS = ('single', 'events')
@@ -88,10 +90,22 @@ def run(program: str, logger_name: str, usage: Callable[[], str], args, build: C
     Run a node executable until SIGINT/SIGTERM: status 0; 1 if it cannot start; 2 bad usage.
 
     Own options: ``-h/--help`` and ``--executor {single,events}`` (default ``executor_kind``).
+    Every node built is checked for parameters no one knows (:mod:`.parameter_check`: exit 1,
+    one line) and a params file of which no section applies to them is said (one WARN).  A
+    signal during start-up or teardown ends the process quietly (no traceback).
     :param build: ``build(params_files) -> (nodes, start, stop)``, called after
         ``rclpy.init``; may raise :class:`StartupError`; ``start()`` (or None) runs before
-        spinning, ``stop()`` (or None) after, before the nodes are destroyed
+        spinning (log the start line there: after the checks), ``stop()`` (or None) after,
+        before the nodes are destroyed
     """
+    try:
+        return _run(program, logger_name, usage, args, build, executor_kind)
+    except KeyboardInterrupt:  # SIGINT before rclpy's handlers or after they are gone
+        return 0
+
+
+def _run(program: str, logger_name: str, usage: Callable[[], str], args, build: Callable,
+         executor_kind: str) -> int:
     argv = sys.argv if args is None else args
     try:
         own = non_ros_arguments(args, sys.argv)
@@ -113,7 +127,10 @@ def run(program: str, logger_name: str, usage: Callable[[], str], args, build: C
         return _fatal(logger_name, exc)
     nodes, stop, status = [], None, 0
     try:
-        nodes, start, stop = build(params_files(argv))
+        files = params_files(argv)
+        nodes, start, stop = build(files)
+        refuse_unknown(nodes, argv)
+        applying_files(nodes, files)
         if start is not None:
             start()
         spin(nodes, make_executor(executor_kind))
@@ -123,12 +140,28 @@ def run(program: str, logger_name: str, usage: Callable[[], str], args, build: C
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        quiet_teardown(stop, nodes)
+    return status
+
+
+def quiet_teardown(stop: Optional[Callable], nodes: Sequence[Node]) -> None:
+    """
+    Stop, destroy the nodes and shut rclpy down with SIGINT/SIGTERM ignored meanwhile.
+
+    A launch shutdown (or a Ctrl-C in a terminal, which signals the whole process group
+    besides launch's own SIGINT) can deliver a second signal while the nodes are being
+    destroyed: a KeyboardInterrupt traceback instead of a clean end.
+    """
+    previous = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
         if stop is not None:
             stop()
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
-    return status
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, signal.SIG_DFL if handler is None else handler)
 
 
 def _fatal(logger_name: str, exc: Exception) -> int:

@@ -23,7 +23,9 @@ lift and taken off after the lowering by setting ``payload_mass`` on the simulat
 the controller, with the simulator paused meanwhile so that both change at one sample.
 Each leg's time, its minimum-time bound, the final error (the true position from
 ``joint_states`` averaged over ``--dwell`` s, else the controller's estimate) and the total
-are printed; exit status 0 when every leg arrived, 1 otherwise, 2 for bad arguments.
+are printed; exit status 0 when every leg arrived, 1 otherwise, 2 for bad arguments, 3 when
+interrupted by SIGINT/SIGTERM (one line, no traceback).  A wait of more than 2 s says what
+it waits for.
 """
 
 import argparse
@@ -35,6 +37,7 @@ from typing import Dict, List, Optional
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import rclpy
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -45,16 +48,21 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from .controller_node import CONTROLLER_NODE_NAME
 from .controller_report import GOAL_STATUS
 from .crane_config import CRANE_NAMES, value_of
+from .parameter_check import refuse_unknown
 from .qos import output_qos
-from .spinning import non_ros_arguments
+from .sim_parameters import StartupError
+from .spinning import non_ros_arguments, quiet_teardown
 from ..core.controller import JOINT_NAMES
 from ..core.cycle import CycleSpec, leg_bound, leg_positions, storage_legs
+from ..core.exit_codes import EXIT_INTERRUPTED
 from ..core.params import flat_parameter_names, TranselevatorParams
 from ..core.settings import SIM_NODE_NAME
 
 
 QUIET = 0.3
 """s of wall time without a new sample after which the paused simulator counts as still."""
+SAY_WAITING = 2.0
+"""s of wall time a wait lasts before it says what it waits for."""
 
 
 class CycleError(RuntimeError):
@@ -101,11 +109,23 @@ class CycleDriver(Node):
 
     # --- waiting ---------------------------------------------------------------------------
     def spin_until(self, predicate, what: str, timeout: Optional[float] = None):
-        """Spin until ``predicate()`` is true; raise CycleError after ``timeout`` wall s."""
-        deadline = time.monotonic() + (timeout or self.options.timeout)
+        """
+        Spin until ``predicate()`` is true; raise CycleError after ``timeout`` wall s.
+
+        A wait longer than :data:`SAY_WAITING` s says once, on stderr, what it waits for.
+        """
+        start = time.monotonic()
+        deadline = start + (timeout or self.options.timeout)
+        said = False
         while not predicate():
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if now > deadline:
                 raise CycleError(f'timed out waiting for {what}')
+            if not said and now - start > SAY_WAITING:
+                print(f'storage_cycle: waiting for {what} (up to --timeout '
+                      f'{timeout or self.options.timeout:g} s; Ctrl-C to stop)',
+                      file=sys.stderr, flush=True)
+                said = True
             rclpy.spin_once(self, timeout_sec=0.05)
 
     def call(self, future, what: str):
@@ -203,7 +223,10 @@ class CycleDriver(Node):
 def run(driver: CycleDriver, spec: CycleSpec) -> dict:
     """Run every leg; return the report (legs, totals)."""
     driver.spin_until(lambda: driver.goal.get('state') in ('idle', 'arrived')
-                      and driver.estimate is not None, 'the controller')
+                      and driver.estimate is not None,
+                      f'the controller {driver.controller_name} (its goal status on '
+                      '/diagnostics and estimated_joint_states; is controller_node running, '
+                      'and a simulator?)')
     params, limits = driver.crane()
     position = driver.estimate.position
     if any(abs(q) > 1e-9 for q in position):
@@ -266,29 +289,35 @@ def parse(argv):
 
 
 def main(args=None) -> int:
-    """Run the cycle; 0 when every leg arrived, 1 when one did not, 2 for bad arguments."""
+    """Run the cycle; 0 every leg arrived, 1 one did not, 2 bad arguments, 3 interrupted."""
     try:
         options = parse(non_ros_arguments(args, sys.argv))
     except SystemExit as exc:
         return int(exc.code or 0)
     spec = CycleSpec(options.shelf[0], options.shelf[1], options.reach, options.lift,
                      options.payload)
-    rclpy.init(args=args)
-    driver = CycleDriver(options)
+    driver = None
     status = 0
     try:
+        rclpy.init(args=args)
+        driver = CycleDriver(options)
+        refuse_unknown([driver], sys.argv if args is None else args)
         report = run(driver, spec)
         if options.json:
             with open(options.json, 'w', encoding='utf-8') as handle:
                 json.dump(report, handle, indent=1)
-    except CycleError as exc:
+    except (CycleError, StartupError) as exc:
         print(f'storage_cycle: {exc}', file=sys.stderr)
         status = 1
-    except KeyboardInterrupt:
+    except OSError as exc:
+        print(f'storage_cycle: cannot write {options.json}: {exc.strerror or exc}',
+              file=sys.stderr)
         status = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        print('storage_cycle: interrupted (the crane keeps its last goal)', file=sys.stderr)
+        status = EXIT_INTERRUPTED
     finally:
-        driver.destroy_node()
-        rclpy.try_shutdown()
+        quiet_teardown(None, [driver] if driver is not None else [])
     return status
 
 

@@ -39,7 +39,8 @@ replaced.  A feature whose Python package is missing (the bag: mcap, rosbags; th
 matplotlib) stops the run at start with one line naming it (exit 2).
 
 Exit status (:mod:`~transelevator_ros.core.report`): 0 scored, 1 ``rmse_y`` above a set
-``max_rmse_y``, 2 nothing could be scored or the run is incomplete; the report says why.
+``max_rmse_y``, 2 nothing could be scored or the run is incomplete, 3 interrupted (SIGINT,
+SIGTERM) before the duration ended; the report says why (docs/exit-codes.md).
 """
 
 import datetime
@@ -47,7 +48,7 @@ from pathlib import Path
 import signal
 import sys
 import time
-from typing import Dict, Optional
+from typing import Dict, Optional, Sequence
 
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
@@ -56,12 +57,14 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from .spinning import non_ros_arguments
+from .parameter_check import applying_files, unknown_in
+from .spinning import non_ros_arguments, params_files
 from .validator_drive import PhasesMixin
 from .validator_topics import TopicsMixin
 from ..core import optional, outdir
 from ..core.drive_protocol import (DriveSchedule, schedule_from_csv, schedule_from_reference,
                                    ScheduleError)
+from ..core.parameter_names import unknown_message
 from ..core.recording import CLOCK_MISMATCH_NS
 from ..core.reference import load_reference, Reference, ReferenceDataError
 from ..core.report import (
@@ -79,8 +82,10 @@ class SetupError(ValueError):
 class ValidatorNode(PhasesMixin, TopicsMixin, Node):
     """Record one crane, optionally drive it, and score it with eq. 52 (module docstring)."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, process_args: Sequence[str] = (), **kwargs):
         super().__init__(VALIDATOR_NODE_NAME, **kwargs)
+        self.process_args = list(process_args)
+        """The process's arguments (``-p`` and params files for the parameter check)."""
         self.cfg: Dict = {}
         self.finished = self.stop_requested = self.recording = False
         self.taking_unstamped = self.paused_by_us = False
@@ -138,6 +143,10 @@ class ValidatorNode(PhasesMixin, TopicsMixin, Node):
                 errors.append(f'parameter {name}: {exc}')
         if errors:
             raise SetupError(errors[0])
+        unknown = unknown_in(self, self.process_args)
+        if unknown:
+            raise SetupError(unknown_message(unknown, PARAMETERS))
+        applying_files([self], params_files(self.process_args))
         try:
             self.cfg = check_parameters(self.cfg)
         except ValueError as exc:
@@ -260,9 +269,11 @@ class ValidatorNode(PhasesMixin, TopicsMixin, Node):
             self._figure(report, scores)
         status = settle(report, self.run, self.cfg['max_rmse_y'])
         self.report = report
-        if not self._publish(self.output_dir / 'report.json', to_json(report)):
-            status = EXIT_INCOMPLETE
-        self.get_logger().info(table(report, self.output_dir))
+        written = self._publish(self.output_dir / 'report.json', to_json(report))
+        if not written:
+            status = report['exit_status'] = EXIT_INCOMPLETE
+            report['status'] = 'incomplete'
+        self.get_logger().info(table(report, self.output_dir, written))
         return status
 
 
@@ -325,7 +336,7 @@ def main(args=None):
 
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        node = ValidatorNode()
+        node = ValidatorNode(process_args=sys.argv if args is None else args)
         executor = make_executor(node) if node.setup_error is None else None
         if executor is not None:
             executor.add_node(node)

@@ -34,6 +34,7 @@ from .analyze_text import format_report
 from ..core.analysis import analyze, Move
 from ..core.files import atomic_write
 from ..core.model import ModelError, N_INPUTS
+from ..core.outdir import check_new_files, OutputDirError, OVERWRITE_FLAG
 from ..core.paper_comparison import RMSE_WINDOWS
 from ..core.params import AXES
 from ..core.settings import ConfigError, DEFAULT_PARAMS_FILE, load_params_file, SIM_SETTINGS
@@ -122,6 +123,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="|U| limit of the --move bounds, V (default: the file's "
                              'voltage_limit of each axis)')
     parser.add_argument('--quiet', action='store_true', help='do not print the text report')
+    parser.add_argument(OVERWRITE_FLAG, action='store_true',
+                        help='replace an existing --json file (default: refuse)')
     return parser
 
 
@@ -130,6 +133,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if args.json:
+            check_new_files([args.json], args.overwrite)
         params, output_map, flat = load_params_file(args.params)
         limits = read_voltage_limit(flat, str(args.params or DEFAULT_PARAMS_FILE))
         moves = parse_moves(args.move, args.voltage_limit)
@@ -142,7 +147,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 raise AnalysisError(f'cannot write {args.json}: {exc.strerror}') from None
         if not args.quiet:
             sys.stdout.write(format_report(report))
-    except (AnalysisError, ConfigError, ModelError) as exc:
+    except (AnalysisError, ConfigError, ModelError, OutputDirError) as exc:
         parser.exit(2, f'analyze: error: {exc}\n')
     except BrokenPipeError:
         sys.stderr.close()

@@ -33,6 +33,7 @@ from ..core.excitation import (AxisExcitation, check_schedule, DEFAULT_EXCITATIO
                                design_schedule, ExcitationError, SIGNALS)
 from ..core.files import atomic_write
 from ..core.model import ModelError
+from ..core.outdir import check_new_files, OutputDirError, OVERWRITE_FLAG
 from ..core.params import AXES
 from ..core.settings import ConfigError, load_params_file
 
@@ -73,6 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--allow-stops', action='store_true',
                         help='accept a schedule that drives x or y onto a stop')
     parser.add_argument('--output', metavar='FILE.csv', help='output CSV (default stdout)')
+    parser.add_argument(OVERWRITE_FLAG, action='store_true',
+                        help='replace an existing --output file (default: refuse)')
     return parser
 
 
@@ -110,11 +113,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             amplitudes[k], base.period if periods[k] is None else periods[k],
             tuple(args.band) if args.band else base.band)
     try:
+        if args.output:
+            check_new_files([args.output], args.overwrite)
         params, _, _ = load_params_file(args.params)
         schedule = design_schedule(args.duration, args.dt, args.seed, excitations, params,
                                    args.initial_position)
         checks = check_schedule(schedule, params, args.initial_position)
-    except (ExcitationError, ConfigError, ModelError) as exc:
+    except (ExcitationError, ConfigError, ModelError, OutputDirError) as exc:
         parser.exit(2, f'excite: error: {exc}\n')
     for name in ('x', 'y'):
         first = checks[name].first_contact
@@ -125,7 +130,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(summary(schedule, checks, excitations), file=sys.stderr)
     rows = schedule.rows()
     if args.output:
-        atomic_write(args.output, lambda stream: write_rows(rows, stream))
+        try:
+            atomic_write(args.output, lambda stream: write_rows(rows, stream))
+        except OSError as exc:
+            parser.exit(2, f'excite: error: cannot write {args.output}: '
+                        f'{exc.strerror or exc}\n')
     else:
         write_rows(rows, sys.stdout)
     return 0

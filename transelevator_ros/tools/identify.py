@@ -34,6 +34,7 @@ from .identify_report import params_yaml, report_dict, report_text, write_figure
 from ..core.calibration import identify
 from ..core.files import atomic_write
 from ..core.identifiability import SolveError
+from ..core.outdir import check_new_files, OutputDirError, OVERWRITE_FLAG
 from ..core.params import AXES, flat_parameter_names, ParameterError
 from ..core.recording_io import read_recording, RecordingError
 from ..core.settings import ConfigError, load_params_file
@@ -73,6 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--figure', metavar='FIT.png',
                         help='measured vs predicted outputs (default: beside --output, .png; '
                         '"none" for no figure)')
+    parser.add_argument(OVERWRITE_FLAG, action='store_true',
+                        help='replace existing output files (default: refuse, before the fit)')
     parser.add_argument('--params', metavar='GIVEN.yaml',
                         help='given values: start and held parameters (default Table 1)')
     parser.add_argument('--fix', action='append', default=[], metavar='NAME=VALUE',
@@ -83,6 +86,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--dt', type=float, help='bag: simulation step, s (default: from '
                         'the stamps)')
     return parser
+
+
+def figure_path(args) -> Optional[str]:
+    """Return the figure's path (None for ``--figure none``)."""
+    figure = args.figure or str(Path(args.output).with_suffix('.png'))
+    return None if figure == 'none' else figure
+
+
+def output_files(args) -> list:
+    """Return every file identify is to write (params file, JSON, figure)."""
+    return [p for p in (args.output, args.json, figure_path(args)) if p]
 
 
 def _write_figure(calibration, path: str) -> None:
@@ -110,21 +124,27 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             raise UsageError(f'--params: output_map {output_map!r}: identification models '
                              "the pot as Vo = Vomax q/qmax (output_map 'sensor')")
         given = given.with_flat(fixes)
+        check_new_files(output_files(args), args.overwrite)  # before the fit
         recording = read_recording(args.data, args.namespace, args.dt)
         axes = [a for a in AXES if a in args.axes]
         calibration = identify(recording, given, fixes, axes)
-    except (UsageError, ConfigError, ParameterError, RecordingError, SolveError) as exc:
+    except (UsageError, ConfigError, ParameterError, RecordingError, SolveError,
+            OutputDirError) as exc:
         parser.exit(2, f'identify: error: {exc}\n')
     header = (f'Identified by transelevator identify from {args.data}\n'
               f'e_y (eq. 52): {calibration.e_y_before.rmse:.6g} V with the given parameters, '
               f'{calibration.e_y_after.rmse:.6g} V with these')
-    atomic_write(args.output, lambda s: s.write(params_yaml(calibration.params, header)))
-    if args.json:
-        report = report_dict(calibration, str(args.data), fixes)
-        atomic_write(args.json, lambda s: json.dump(report, s, indent=2))
-    figure = args.figure or str(Path(args.output).with_suffix('.png'))
-    if figure != 'none':
-        _write_figure(calibration, figure)
+    try:
+        atomic_write(args.output, lambda s: s.write(params_yaml(calibration.params, header)))
+        if args.json:
+            report = report_dict(calibration, str(args.data), fixes)
+            atomic_write(args.json, lambda s: json.dump(report, s, indent=2))
+        figure = figure_path(args)
+        if figure is not None:
+            _write_figure(calibration, figure)
+    except OSError as exc:  # a disk that filled meanwhile: one line, not a traceback
+        parser.exit(2, f'identify: error: cannot write {exc.filename or args.output}: '
+                    f'{exc.strerror or exc}\n')
     print(report_text(calibration))
     return 0
 

@@ -37,6 +37,7 @@ from .output_formats import (FORMATS, OUTPUT_COLUMNS, output_format, OutputError
 from ..core.discrete import DiscreteModel
 from ..core.files import read_time_table
 from ..core.model import ModelError, TranselevatorModel
+from ..core.outdir import check_new_files, OutputDirError, OVERWRITE_FLAG
 from ..core.pacing import PublishGrid
 from ..core.paper import EXPERIMENT_INPUTS as PAPER_INPUT_VOLTAGES
 from ..core.sensor import PotSensor, SensorError
@@ -196,6 +197,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--output', metavar='PATH',
                         help='FILE.csv, .npz, .parquet, .mcap or a new DIRECTORY (rosbag2 bag); '
                         'default: CSV on stdout')
+    parser.add_argument(OVERWRITE_FLAG, action='store_true',
+                        help='replace an existing --output file (default: refuse)')
     return parser
 
 
@@ -216,6 +219,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             schedule = constant_schedule(args.voltages or PAPER_INPUT_VOLTAGES)
         if args.output:
             output_format(args.output)   # a bad path fails before the run
+            check_new_files([args.output], args.overwrite)
         result = run(model, schedule, args.duration, dt, position, machine_from(flat, args),
                      args.output_rate)
         if args.output:
@@ -223,7 +227,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         else:
             write_csv(result, sys.stdout.buffer)
             sys.stdout.flush()
-    except (InputError, ConfigError, ModelError, OutputError) as exc:
+    except (InputError, ConfigError, ModelError, OutputError, OutputDirError) as exc:
         parser.exit(2, f'simulate: error: {exc}\n')
     except BrokenPipeError:
         sys.stderr.close()
