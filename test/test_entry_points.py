@@ -201,7 +201,7 @@ def test_storage_cycle_ends_cleanly_on_a_signal_while_it_waits(sig):
 
 # --- the validator's report ----------------------------------------------------------------
 def test_an_interrupted_run_says_so_in_its_status_and_exit_code():
-    facts = RunFacts(mode='drive', interrupted=True)
+    facts = RunFacts(mode='drive', interrupted=True, cut_short=True)
     scored = {'rmse_y': 0.001, 'rmse_u': 0.0, 'interrupted': True,
               'window': {'duration_s': 6.32}, 'parameters': {'duration': 30.0}}
     assert report.settle(scored, facts, 0.0) == report.EXIT_INTERRUPTED == 3
@@ -209,8 +209,14 @@ def test_an_interrupted_run_says_so_in_its_status_and_exit_code():
     line = [x for x in report.table(scored, 'out').splitlines() if x.startswith('status')]
     assert line == ['status: interrupted (exit 3); interrupted by a signal after 6.32 of 30.0 '
                     's; report in out']
-    missing = RunFacts(mode='drive', interrupted=True, missing=['no messages on /x'])
+    missing = RunFacts(mode='drive', interrupted=True, cut_short=True,
+                       missing=['no messages on /x'])
     assert report.settle({'rmse_y': None, 'rmse_u': None}, missing, 0.0) == 2
+    # duration 0 records until stopped: a signal is its normal end
+    until_stopped = {'rmse_y': 0.0, 'rmse_u': 0.0, 'interrupted': True,
+                     'parameters': {'duration': 0.0}}
+    assert report.settle(until_stopped, RunFacts(mode='passive', interrupted=True), 0.0) == 0
+    assert 'interrupted by' not in report.table(until_stopped, 'out')
 
 
 def test_a_report_that_was_not_written_is_not_said_written():

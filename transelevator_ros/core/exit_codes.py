@@ -50,8 +50,9 @@ EXIT_CODES: Dict[str, Tuple[Tuple[int, str], ...]] = {
         (EXIT_INCOMPLETE, 'incomplete: a setup error (parameter, reference, output '
          'directory, missing Python package), no simulator, missing messages, a restart, a '
          'bag/figure/report.json not written; report.json lists what is missing'),
-        (EXIT_INTERRUPTED, 'interrupted: SIGINT/SIGTERM before the duration ended; what was '
-         'recorded is scored and written (status interrupted)')),
+        (EXIT_INTERRUPTED, 'interrupted: SIGINT/SIGTERM before a set duration ended (with '
+         'duration 0, until stopped, a signal is the normal end); what was recorded is '
+         'scored and written (status interrupted)')),
     'storage_cycle': (
         (0, 'every leg arrived'),
         (1, 'a leg failed: refused, timed out (what it waited for is named), no controller'),

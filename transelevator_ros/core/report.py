@@ -18,7 +18,7 @@ The validator's report: report.json's content, the exit status and the log table
 Exit status: 0 scored (and within ``max_rmse_y`` if set), 1 ``rmse_y`` above a set
 ``max_rmse_y``, 2 nothing could be scored or the run is incomplete (a bad parameter or
 reference, no simulator, no messages, a simulator restart, a bag or figure that was asked
-for and not written), 3 interrupted by SIGINT/SIGTERM before its duration ended (what was
+for and not written), 3 interrupted by SIGINT/SIGTERM before a set duration ended (what was
 recorded is scored, status ``interrupted``); the report says why
 (docs/exit-codes.md).
 """
@@ -47,6 +47,8 @@ class RunFacts:
     t_end_receive: Optional[int] = None
     """End of the recording on the validator's clock, when known."""
     interrupted: bool = False
+    cut_short: bool = False
+    """Interrupted before a set duration ended (``duration`` 0 runs until stopped)."""
     restarts: List[Dict] = field(default_factory=list)
     missing: List[str] = field(default_factory=list)
     warnings: List[str] = field(default_factory=list)
@@ -167,7 +169,7 @@ def settle(report: Dict, run: RunFacts, max_rmse_y: float) -> int:
     report['missing'] = run.missing
     report['status'] = 'incomplete' if incomplete else 'ok'
     status = EXIT_INCOMPLETE if incomplete else EXIT_OK
-    if not incomplete and run.interrupted:
+    if not incomplete and run.cut_short:
         report['status'] = 'interrupted'
         status = EXIT_INTERRUPTED
     elif not incomplete and max_rmse_y > 0 and report.get('rmse_y') is not None and \
@@ -211,9 +213,9 @@ def table(report: Dict, output_dir, written: bool = True) -> str:
                      f'from the reset at simulated time {drive["t0_ns"] / 1e9:.6f} s, '
                      f'{drive.get("commands_sent", 0)} stamped commands')
     interrupted = ''
-    if report.get('interrupted'):
+    duration = (report.get('parameters') or {}).get('duration')
+    if report.get('interrupted') and (duration is None or duration > 0):
         recorded = (report.get('window') or {}).get('duration_s')
-        duration = (report.get('parameters') or {}).get('duration')
         interrupted = '; interrupted by a signal' + (
             f' after {recorded:.2f} of {duration} s' if recorded is not None
             and duration is not None else '')

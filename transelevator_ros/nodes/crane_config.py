@@ -18,9 +18,11 @@ What the observer and the controller know of the crane: its parameters, told and
 Both nodes declare the crane's parameters under the simulator's own names (every physical
 parameter, ``payload_mass`` included, and ``physics_rate``, ``publish_rate``,
 ``voltage_limit``, ``sensor_noise_std``, ``adc_bits``, ``joint_names``), so one ``/**``
-params file configures the simulator and them alike; other names in such a file are
-ignored.  With ``follow_sim`` (the default) they are also told by the simulator itself: its
-values are read once it answers (``get_parameters``) and every change it announces on
+params file configures the simulator and them alike; another node's names in such a file
+are ignored, a name no node of the package knows is refused at start
+(:mod:`~transelevator_ros.nodes.parameter_check`).  With ``follow_sim`` (the default)
+they are also told by the simulator itself: its values are read once it answers
+(``get_parameters``) and every change it announces on
 ``/parameter_events`` (a payload set by storage_cycle, say) is copied onto the node's own
 parameter of the same name, so ``ros2 param get`` shows what the node is told.
 """

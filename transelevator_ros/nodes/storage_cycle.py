@@ -126,7 +126,12 @@ class CycleDriver(Node):
                       f'{timeout or self.options.timeout:g} s; Ctrl-C to stop)',
                       file=sys.stderr, flush=True)
                 said = True
-            rclpy.spin_once(self, timeout_sec=0.05)
+            try:
+                rclpy.spin_once(self, timeout_sec=0.05)
+            except Exception:  # noqa: B902  an RCLError of a context a signal shut down
+                if self.context.ok():
+                    raise
+                raise ExternalShutdownException() from None
 
     def call(self, future, what: str):
         """Wait for a service future and return its result."""

@@ -258,6 +258,7 @@ class ValidatorNode(PhasesMixin, TopicsMixin, Node):
         if self.setup_error is not None:
             return self._error_report()
         self.run.interrupted = self.stop_requested
+        self.run.cut_short = self.stop_requested and self.cfg['duration'] > 0
         if self.run.bag_error:
             self.run.missing.append(f'bag: {self.run.bag_error}')
         try:
