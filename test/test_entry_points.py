@@ -302,3 +302,16 @@ def test_the_install_doc_and_the_extras_agree_on_pytest():
     assert "pip install '.[test]'" in text or 'pip install ".[test]"' in text
     assert 'brings pytest' not in text
     json.dumps(text)  # plain text
+
+
+@pytest.mark.parametrize('executable', ['sim_node', 'storage_cycle'])
+def test_an_executable_stopped_while_it_imports_ends_without_a_traceback(executable):
+    import subprocess
+    import time
+    script = Path(sys.executable).parent / executable
+    process = subprocess.Popen([str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)
+    time.sleep(0.3)  # numpy, scipy and rclpy take seconds to import on this machine
+    code, out, err = stop_process(process, signal.SIGINT, timeout=TIMEOUT)
+    assert 'Traceback' not in err, err
+    assert code in (0, 3), (code, err)

@@ -22,3 +22,28 @@ import os as _os
 # numpy; not in the package root, which the pytest plugin (transelevator_ros.testing) imports
 # in every pytest run of the environment.  An explicit user setting wins.
 _os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+
+import signal as _signal  # noqa: E402,I100
+import sys as _sys  # noqa: E402
+
+EXECUTABLES = ('sim_node', 'validator_node', 'observer_node', 'controller_node',
+               'storage_cycle', 'fleet_node')
+"""The node executables (console scripts) of the package."""
+
+
+def _stopped_while_starting(signum, frame):
+    raise SystemExit(0)  # nothing started yet: end quietly, not with an import traceback
+
+
+def end_quiet_start() -> None:
+    """Give SIGINT back its KeyboardInterrupt once an executable's ``main`` runs."""
+    if _signal.getsignal(_signal.SIGINT) is _stopped_while_starting:
+        _signal.signal(_signal.SIGINT, _signal.default_int_handler)
+
+
+# A launch shutdown (or Ctrl-C) while an executable is still importing numpy, scipy, rclpy:
+# a KeyboardInterrupt traceback of the import chain, before main() could catch anything.
+# Only in the executables' own processes (never in an importing test run).
+if _os.path.basename(_sys.argv[0]) in EXECUTABLES and \
+        _signal.getsignal(_signal.SIGINT) is _signal.default_int_handler:
+    _signal.signal(_signal.SIGINT, _stopped_while_starting)

@@ -24,6 +24,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
+from . import end_quiet_start
 from .parameter_check import applying_files, refuse_unknown
 from .sim_parameters import StartupError
 
@@ -106,6 +107,7 @@ def run(program: str, logger_name: str, usage: Callable[[], str], args, build: C
 
 def _run(program: str, logger_name: str, usage: Callable[[], str], args, build: Callable,
          executor_kind: str) -> int:
+    end_quiet_start()
     argv = sys.argv if args is None else args
     try:
         own = non_ros_arguments(args, sys.argv)

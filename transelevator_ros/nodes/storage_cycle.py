@@ -45,6 +45,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from . import end_quiet_start
 from .controller_node import CONTROLLER_NODE_NAME
 from .controller_report import GOAL_STATUS
 from .crane_config import CRANE_NAMES, value_of
@@ -295,6 +296,7 @@ def parse(argv):
 
 def main(args=None) -> int:
     """Run the cycle; 0 every leg arrived, 1 one did not, 2 bad arguments, 3 interrupted."""
+    end_quiet_start()
     try:
         options = parse(non_ros_arguments(args, sys.argv))
     except SystemExit as exc:
