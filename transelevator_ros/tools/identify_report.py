@@ -17,6 +17,7 @@
 import math
 from typing import Any, Dict
 
+import numpy as np
 import yaml
 
 from ..core.calibration import Calibration
@@ -105,22 +106,57 @@ def report_text(cal: Calibration) -> str:
     return '\n'.join(lines)
 
 
-def write_figure(cal: Calibration, path) -> None:
-    """Measured against predicted (before and after) outputs, one panel per axis (Agg)."""
+MEASURED_ZORDER = 3
+"""The measured trace is drawn above both model traces (matplotlib's lines sit at 2)."""
+
+
+def fit_figure(times, measured, before, after, e_before: float, e_after: float):
+    """
+    Return the fit figure (Agg; the caller closes it): per axis its output, then residuals.
+
+    Two rows per axis: the measured pot voltage (black, drawn last and above the models, so
+    a close fit does not hide it) with the model's prediction before and after the fit; and
+    the residual ``measured - model`` before and after, on its own axes, with its RMS.
+
+    :param times: (n,) s since the recording's start
+    :param measured: (n, 3) the recorded Y1..Y3 (V)
+    :param before: (n, 3) the model's Y before the fit (V)
+    :param after: (n, 3) the model's Y after the fit (V)
+    """
     import matplotlib
     matplotlib.use('Agg')
     from matplotlib import pyplot
-    times = cal.recording.times - cal.recording.t0
-    figure, panels = pyplot.subplots(3, 1, figsize=(10, 8), sharex=True)
-    for k, panel in enumerate(panels):
-        panel.plot(times, cal.recording.y[:, k], color='0.6', lw=0.6, label='measured')
-        panel.plot(times, cal.predicted_before[:, k], 'C1--', lw=0.9, label='model before')
-        panel.plot(times, cal.predicted_after[:, k], 'C0', lw=0.9, label='model after')
-        panel.set_ylabel(f'Y{k + 1} ({AXES[k]}), V')
+    figure, panels = pyplot.subplots(6, 1, figsize=(10, 13), sharex=True,
+                                     gridspec_kw={'height_ratios': [3, 2] * 3})
+    for k in range(3):
+        signal, residual = panels[2 * k], panels[2 * k + 1]
+        signal.plot(times, before[:, k], 'C1--', lw=1.0, label='model before')
+        signal.plot(times, after[:, k], 'C0', lw=1.8, alpha=0.8, label='model after')
+        signal.plot(times, measured[:, k], 'k', lw=0.6, label='measured',
+                    zorder=MEASURED_ZORDER)
+        signal.set_ylabel(f'Y{k + 1} ({AXES[k]}), V')
+        for model, style, name in ((before, 'C1', 'before'), (after, 'C0', 'after')):
+            error = measured[:, k] - model[:, k]
+            rms = float(np.sqrt(np.mean(error ** 2))) if error.size else float('nan')
+            residual.plot(times, error, color=style, lw=0.7,
+                          label=f'measured - model {name} (RMS {rms:.3g} V)')
+        residual.axhline(0.0, color='0.6', lw=0.6)
+        residual.set_ylabel(f'residual Y{k + 1}, V')
+        residual.legend(loc='upper right', fontsize='x-small')
     panels[0].legend(loc='upper right', fontsize='small')
-    panels[0].set_title(f'e_y (eq. 52): {cal.e_y_before.rmse:.4g} V before, '
-                        f'{cal.e_y_after.rmse:.4g} V after')
+    panels[0].set_title(f'e_y (eq. 52): {e_before:.4g} V before, {e_after:.4g} V after')
     panels[-1].set_xlabel('t, s')
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    pyplot.close(figure)
+    return figure
+
+
+def write_figure(cal: Calibration, path) -> None:
+    """Write :func:`fit_figure` of a calibration as PNG at ``path``."""
+    from matplotlib import pyplot
+    figure = fit_figure(cal.recording.times - cal.recording.t0, cal.recording.y,
+                        cal.predicted_before, cal.predicted_after, cal.e_y_before.rmse,
+                        cal.e_y_after.rmse)
+    try:
+        figure.savefig(path, dpi=90)
+    finally:
+        pyplot.close(figure)
