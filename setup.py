@@ -46,7 +46,10 @@ setup(
     description='Transelevator emulator and validator after Rubio et al. (2014).',
     license='Apache-2.0',
     tests_require=['pytest'],
-    extras_require={'test': ['pytest', 'hypothesis', 'psutil']},
+    # view: `transelevator view`, the crane live or from a bag in the Rerun viewer (its wheel
+    # carries the native and the web viewer; about 170 MB); the tests of the view need it
+    extras_require={'view': ['rerun-sdk>=0.41,<0.42'],
+                    'test': ['pytest', 'hypothesis', 'psutil', 'rerun-sdk>=0.41,<0.42']},
     entry_points={
         'console_scripts': [
             'sim_node = transelevator_ros.nodes.sim_node:main',

@@ -27,6 +27,8 @@ SUBCOMMANDS = {
                'write an identification input schedule (PRBS, steps, chirp) as CSV'),
     'identify': ('transelevator_ros.tools.identify',
                  'fit the model to a recording (CSV or bag), write a params file'),
+    'view': ('transelevator_ros.tools.view',
+             'the crane live or from a bag in the Rerun viewer (the view extra)'),
 }
 """Subcommand name: (module with a ``main(argv)``, one-line summary)."""
 

@@ -1,0 +1,235 @@
+# Copyright 2026 The transelevator_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``transelevator view`` on recordings: what it shows, read back from its .rrd file."""
+
+import os
+from pathlib import Path
+import subprocess
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import rerun as rr
+
+from transelevator_ros.core import description
+from transelevator_ros.core.model import TranselevatorModel
+from transelevator_ros.tools.bag_messages import write_bag
+from transelevator_ros.tools.simulate import InputSchedule, run
+from transelevator_ros.tools.view import replay, ViewError
+from transelevator_ros.tools.view_scene import FLEET_PITCH
+from view_helpers import close, read_rrd, recording_to, series, translations
+
+S = 1_000_000_000
+ROOT = Path(__file__).resolve().parent.parent
+ENV = dict(os.environ, PYTHONPATH=os.pathsep.join(
+    [str(ROOT)] + [p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]))
+"""The subprocesses run this source tree, not an installed copy."""
+
+
+@pytest.fixture(scope='module')
+def simulated(tmp_path_factory):
+    """Return a 1.5 s run with an input change at 0.5 s: simulate's bag (MCAP), its arrays."""
+    model = TranselevatorModel()
+    schedule = InputSchedule(np.array([0.0, 0.5]), np.array([[14.0, 10.0, 4.0],
+                                                             [-6.0, 0.0, -3.0]]))
+    result = run(model, schedule, 1.5, 1e-3, output_rate=100.0)
+    bag = tmp_path_factory.mktemp('bag') / 'run'
+    write_bag(bag, result, model)
+    return bag, result
+
+
+@pytest.fixture(scope='module')
+def shown(simulated, tmp_path_factory):
+    bag, _ = simulated
+    path = tmp_path_factory.mktemp('rrd') / 'run.rrd'
+    stream, scene = recording_to(path)
+    count = replay(scene, bag)
+    close(stream)
+    return count, scene, read_rrd(path)
+
+
+def test_every_output_sample_is_a_series_point_at_its_simulated_time(simulated, shown):
+    _, result = simulated
+    _, _, data = shown
+    stamps = np.rint(result.times * S).astype(np.int64)
+    got_stamps, got = series(data, '/signals/pot_voltages/crane')
+    assert got_stamps.tolist() == stamps.tolist()
+    assert np.array_equal(got, result.outputs)           # Y1 Y2 Y3, bit for bit
+    names = data['/signals/pot_voltages/crane']['SeriesLines:names']
+    assert names == [(None, ['Y1', 'Y2', 'Y3'])]
+
+
+def test_the_applied_inputs_are_shown_at_each_change(simulated, shown):
+    _, _, data = shown
+    stamps, values = series(data, '/signals/applied_voltages/crane')
+    assert stamps.tolist() == [0, S // 2]
+    assert values.tolist() == [[14.0, 10.0, 4.0], [-6.0, 0.0, -3.0]]
+
+
+def test_the_joint_series_are_positions_velocities_and_efforts(simulated, shown):
+    _, result = simulated
+    _, _, data = shown
+    model = TranselevatorModel()
+    for field, expected in (('position', result.states[:, 0::3]),
+                            ('velocity', result.states[:, 1::3]),
+                            ('effort', model.motor_force(result.states))):
+        _, got = series(data, f'/signals/joint_states/{field}/crane')
+        assert np.array_equal(got, expected), field
+
+
+def test_the_crane_links_move_with_the_joint_positions_on_the_description(simulated, shown):
+    _, result = simulated
+    _, _, data = shown
+    stamps = np.rint(result.times * S).astype(np.int64)
+    q = result.states[:, 0::3]
+    links = ('carriage_link', 'carriage_link/lift_link', 'carriage_link/lift_link/fork_link')
+    for k, link in enumerate(links):
+        got_stamps, got = translations(data, f'/world/crane/{link}')
+        assert got_stamps.tolist() == stamps.tolist()
+        expected = np.array(description.JOINT_ORIGINS[k]) + np.outer(
+            q[:, k], description.AXIS_VECTORS[k])
+        assert got == pytest.approx(expected, abs=1e-7)    # float32 in Rerun
+    # the carriage went somewhere: the test sees motion, not a constant
+    assert np.ptp(q, axis=0).min() > 0.005
+
+
+def test_the_parts_are_the_descriptions_boxes(shown):
+    _, _, data = shown
+    params = description.TranselevatorParams()
+    boxes = description.link_boxes(params)
+    parts = {'rail': '/world/crane/rail',
+             'carriage_link': '/world/crane/carriage_link/parts',
+             'lift_link': '/world/crane/carriage_link/lift_link/parts',
+             'fork_link': '/world/crane/carriage_link/lift_link/fork_link/parts'}
+    for link, path in parts.items():
+        frame = description.BASE_LINK if link == 'rail' else link
+        mine = [b for b in boxes if b.link == frame]
+        assert data[path]['Boxes3D:labels'] == [(None, [b.part for b in mine])]
+        (_, centres), = data[path]['Boxes3D:centers']
+        (_, halves), = data[path]['Boxes3D:half_sizes']
+        assert np.allclose(centres, [b.centre for b in mine], rtol=0, atol=1e-7)
+        assert np.allclose(np.multiply(halves, 2), [b.size for b in mine], rtol=0, atol=1e-7)
+    (_, labels), = data['/world/crane/rack']['Boxes3D:labels']
+    assert labels == [b.part for b in description.rack_boxes(params)]
+
+
+def scene_with(tmp_path, feed):
+    path = tmp_path / 'x.rrd'
+    stream, scene = recording_to(path)
+    feed(scene)
+    close(stream)
+    return scene, read_rrd(path)
+
+
+def joint_message(stamp, positions):
+    return SimpleNamespace(header=SimpleNamespace(stamp=SimpleNamespace(
+        sec=stamp // S, nanosec=stamp % S)), name=['x_travel', 'z_lift', 'y_fork'],
+        position=positions, velocity=[], effort=[])
+
+
+def test_every_crane_of_a_fleet_stands_in_its_own_place(tmp_path):
+    def feed(scene):
+        for topic in ('/aisle1/joint_states', '/aisle2/joint_states', '/aisle1/joint_states'):
+            scene.take(topic, 'sensor_msgs/msg/JointState', joint_message(S, [0.1, 0.2, 0.0]))
+    scene, data = scene_with(tmp_path, feed)
+    assert scene.cranes == {'aisle1': 0, 'aisle2': 1}
+    for k, name in enumerate(('aisle1', 'aisle2')):
+        ((when, (offset,)),) = data[f'/world/{name}']['Transform3D:translation']
+        assert when is None and offset == pytest.approx([0.0, k * FLEET_PITCH, 0.0])
+        _, values = series(data, f'/signals/joint_states/position/{name}')
+        assert values.tolist() == [[0.1, 0.2, 0.0]] * (2 if k == 0 else 1)
+    assert '/signals/joint_states/velocity/aisle1' not in data   # an empty field: no series
+
+
+def test_every_diagnostic_status_is_shown_with_its_numeric_values(tmp_path):
+    status = SimpleNamespace(name='monitor: residual x', level=b'\x01', message='drifting',
+                             values=[SimpleNamespace(key='residual (V)', value='0.25'),
+                                     SimpleNamespace(key='mode', value='paced'),
+                                     SimpleNamespace(key='bad', value='nan')])
+    array = SimpleNamespace(header=joint_message(2 * S, []).header, status=[status])
+
+    def feed(scene):
+        assert scene.take('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', array)
+        assert not scene.take('/markers', 'visualization_msgs/msg/MarkerArray', array)
+    _, data = scene_with(tmp_path, feed)
+    escape = rr.escape_entity_path_part
+    path = f'/diagnostics/{escape("monitor: residual x")}'
+    assert data[path]['TextLog:text'] == [
+        (2 * S, ['WARN: drifting | residual (V) = 0.25, mode = paced, bad = nan'])]
+    assert data[path]['TextLog:level'] == [(2 * S, ['WARN'])]
+    assert series(data, f'{path}/{escape("residual (V)")}')[1].tolist() == [[0.25]]
+    assert not any(name.startswith(path + '/mode') for name in data)
+
+
+def test_a_namespace_filter_shows_only_that_crane_and_the_diagnostics(tmp_path):
+    from transelevator_ros.tools.view import wanted_topic
+    assert wanted_topic('/aisle2/joint_states', 'sensor_msgs/msg/JointState', ['/aisle2'])
+    assert not wanted_topic('/aisle1/joint_states', 'sensor_msgs/msg/JointState', ['aisle2'])
+    assert wanted_topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', ['aisle2'])
+    assert not wanted_topic('/aisle2/voltage_cmd', 'std_msgs/msg/Float64MultiArray', None)
+
+
+def view_cli(*args, cwd):
+    return subprocess.run([sys.executable, '-m', 'transelevator_ros.tools.cli', 'view', *args],
+                          capture_output=True, text=True, cwd=cwd, env=ENV, timeout=300)
+
+
+def test_the_command_replays_a_bag_into_a_new_file_and_never_overwrites_one(
+        simulated, tmp_path):
+    bag, result = simulated
+    done = view_cli(str(bag), '--save', 'out.rrd', '--no-viewer', cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert f'{2 * result.times.size + 2} messages of 3 topics' in done.stderr
+    data = read_rrd(tmp_path / 'out.rrd')
+    assert series(data, '/signals/pot_voltages/crane')[1].shape == result.outputs.shape
+    before = (tmp_path / 'out.rrd').read_bytes()
+    again = view_cli(str(bag), '--save', 'out.rrd', '--no-viewer', cwd=tmp_path)
+    assert again.returncode == 2 and again.stderr.strip().splitlines() == [
+        'view: error: out.rrd exists: not overwritten (choose a new name)']
+    assert (tmp_path / 'out.rrd').read_bytes() == before
+
+
+@pytest.mark.parametrize(('content', 'message'), [
+    (None, 'no such bag directory or MCAP file'),
+    (b'\x89MCAP0\r\n this is not an MCAP file', 'not a readable rosbag2 bag or MCAP file'),
+], ids=['missing', 'hostile'])
+def test_a_bad_recording_is_one_line_and_writes_nothing(tmp_path, content, message):
+    source = tmp_path / 'in.mcap'
+    if content is not None:
+        source.write_bytes(content)
+    done = view_cli(str(source), '--save', 'out.rrd', '--no-viewer', cwd=tmp_path)
+    assert done.returncode == 2
+    (line,) = done.stderr.strip().splitlines()
+    assert line.startswith('view: error: ') and message in line
+    assert not list(tmp_path.glob('out.rrd*'))
+
+
+def test_a_bag_without_crane_topics_says_what_it_has(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Writer(tmp_path / 'bag', version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connection = writer.add_connection('/voltage_cmd', 'std_msgs/msg/Float64MultiArray',
+                                           typestore=store)
+        writer.write(connection, 1, bytes(store.serialize_cdr(
+            store.types['std_msgs/msg/Float64MultiArray'](
+                layout=store.types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
+                data=np.zeros(3)), 'std_msgs/msg/Float64MultiArray')))
+    stream, scene = recording_to(tmp_path / 'x.rrd')
+    with pytest.raises(ViewError, match=r'no topic to show .* it has: /voltage_cmd '
+                       r'\(std_msgs/msg/Float64MultiArray\)'):
+        replay(scene, tmp_path / 'bag')
+    close(stream)
