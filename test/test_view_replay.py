@@ -77,6 +77,12 @@ def test_the_applied_inputs_are_shown_at_each_change(simulated, shown):
     stamps, values = series(data, '/signals/applied_voltages/crane')
     assert stamps.tolist() == [0, S // 2]
     assert values.tolist() == [[14.0, 10.0, 4.0], [-6.0, 0.0, -3.0]]
+    # held between changes (step after), where the measured outputs are drawn as lines
+    step_after = rr.components.InterpolationMode.StepAfter.value
+    modes = {entity: data[entity]['SeriesLines:interpolation_mode'] for entity in (
+        '/signals/applied_voltages/crane', '/signals/pot_voltages/crane')}
+    assert modes['/signals/applied_voltages/crane'] == [(None, [step_after])]
+    assert modes['/signals/pot_voltages/crane'] != [(None, [step_after])]
 
 
 def test_the_joint_series_are_positions_velocities_and_efforts(simulated, shown):

@@ -28,6 +28,8 @@ import argparse
 import os
 from pathlib import Path
 import shutil
+import signal
+import socket
 import subprocess
 import sys
 import time
@@ -35,6 +37,7 @@ from typing import Iterable, Optional, Sequence
 
 from .view_scene import CraneScene, SHOWN_TYPES, split_topic
 from ..core.settings import ConfigError, load_params_file
+from ..testing.process import death_signal_hook
 
 EXTRA = "pip install 'transelevator_ros[view]'"
 APPLICATION = 'transelevator_ros'
@@ -117,15 +120,33 @@ def replay(scene: CraneScene, path, namespaces: Optional[Sequence[str]] = None) 
 
 
 def _rerun_binary() -> str:
-    beside = Path(sys.executable).parent / 'rerun'
-    found = shutil.which('rerun') or (str(beside) if beside.exists() else None)
+    """
+    Return the viewer executable: the wheel's own binary, else a ``rerun`` on PATH.
+
+    Not the venv's ``bin/rerun``: a Python wrapper whose child would outlive a terminate.
+    """
+    import importlib.util
+    spec = importlib.util.find_spec('rerun_cli')
+    if spec is not None and spec.origin is not None:
+        binary = Path(spec.origin).parent / 'rerun'
+        if binary.is_file():
+            return str(binary)
+    found = shutil.which('rerun')
     if found is None:
-        raise ViewError(f'the rerun viewer binary is not on PATH ({EXTRA})')
+        raise ViewError(f'the rerun viewer binary is not installed ({EXTRA})')
     return found
 
 
+def _free(port: int) -> None:
+    with socket.socket() as probe:
+        try:
+            probe.bind(('127.0.0.1', port))
+        except OSError:
+            raise ViewError(f'127.0.0.1:{port} is in use (another view?): choose others with '
+                            '--web-port and --grpc-port') from None
+
+
 def _wait_for_port(port: int, child, timeout: float = 30.0) -> None:
-    import socket
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if child.poll() is not None:
@@ -163,10 +184,12 @@ class Sinks:
             sinks.append(rr.FileSink(str(self.partial)))
         url = f'rerun+http://127.0.0.1:{args.grpc_port}/proxy'
         if args.web:
-            self.child = subprocess.Popen(
+            for port in (args.grpc_port, args.web_port):
+                _free(port)
+            self.child = subprocess.Popen(   # it dies with this process, whatever kills it
                 [_rerun_binary(), '--serve-web', '--bind', '127.0.0.1', '--port',
                  str(args.grpc_port), '--web-viewer-port', str(args.web_port)],
-                stdin=subprocess.DEVNULL)
+                stdin=subprocess.DEVNULL, preexec_fn=death_signal_hook())
             _wait_for_port(args.grpc_port, self.child)
             sinks.append(rr.GrpcSink(url))
             print(f'view: web viewer on http://127.0.0.1:{args.web_port}/?url='
@@ -231,6 +254,10 @@ def run(args, extra_ros_args: Iterable[str] = ()) -> int:
     return 0
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Show the crane; 0 on success, 2 on a bad argument, file or missing extra (one line)."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -241,6 +268,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         import rerun  # noqa: F401 (the optional extra)
     except ImportError:
         parser.exit(2, f'view: error: the view needs rerun-sdk, not installed: {EXTRA}\n')
+    signal.signal(signal.SIGTERM, _interrupt)   # as Ctrl-C: the file is kept, the viewer ends
     try:
         return run(args, ros_args)
     except (ViewError, ConfigError, OSError) as exc:

@@ -64,6 +64,9 @@ CHANNEL_NAMES = {'pot_voltages': ('Y1', 'Y2', 'Y3'),
                  'applied_voltages': ('U1', 'U2', 'U3')}
 """Series names of the sim_node's vectors; any other vector is named by its fields."""
 
+HELD = frozenset({'applied_voltages'})
+"""Vectors published at changes only: drawn as held steps (the validator's zero-order hold)."""
+
 JOINT_FIELDS = (('position', 'm'), ('velocity', 'm/s'), ('effort', 'N'))
 
 LEVELS = {0: 'INFO', 1: 'WARN', 2: 'ERROR', 3: 'DEBUG'}
@@ -72,6 +75,9 @@ LEVELS = {0: 'INFO', 1: 'WARN', 2: 'ERROR', 3: 'DEBUG'}
 SHOWN_TYPES = ('sensor_msgs/msg/JointState', 'geometry_msgs/msg/Vector3Stamped',
                'diagnostic_msgs/msg/DiagnosticArray')
 """The ROS message types the view shows."""
+
+EYE, LOOK_AT = (-0.05, -0.6, 0.42), (0.25, 0.12, 0.17)
+"""m: the 3D view's first camera, from the aisle in front of the (first) crane and its rack."""
 
 MAX_DIAGNOSTIC_SERIES = 32
 """Numeric values of one status shown as series (the rest only in its text)."""
@@ -165,6 +171,8 @@ class CraneScene:
         if name in self.cranes:
             return root
         rr, log = self._rr, self.stream.log
+        if not self.cranes:
+            log('world', rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)   # REP 103
         self.cranes[name] = len(self.cranes)
         log(root, rr.Transform3D(translation=(0.0, FLEET_PITCH * self.cranes[name], 0.0)),
             static=True)
@@ -180,10 +188,13 @@ class CraneScene:
     def _time(self, stamp: int) -> None:
         self.stream.set_time(TIMELINE, duration=np.timedelta64(int(stamp), 'ns'))
 
-    def _series(self, path: str, names: Sequence[str], values: Sequence[float]) -> None:
+    def _series(self, path: str, names: Sequence[str], values: Sequence[float],
+                held: bool = False) -> None:
         rr = self._rr
         if path not in self._named:
-            self.stream.log(path, rr.SeriesLines(names=list(names)), static=True)
+            self.stream.log(path, rr.SeriesLines(
+                names=list(names), interpolation_mode='StepAfter' if held else 'Linear'),
+                static=True)
             self._named.add(path)
         self.stream.log(path, rr.Scalars([float(v) for v in values]))
 
@@ -219,7 +230,7 @@ class CraneScene:
         self._time(stamp)
         names = CHANNEL_NAMES.get(leaf, VECTOR_FIELDS)
         self._series(entity('signals', leaf, crane_name(namespace)), names,
-                     [getattr(vector, f) for f in VECTOR_FIELDS])
+                     [getattr(vector, f) for f in VECTOR_FIELDS], held=leaf in HELD)
 
     def diagnostics(self, stamp: int, statuses: Iterable) -> None:
         """Show DiagnosticStatus entries (name, level, message, values of key and value)."""
@@ -262,7 +273,10 @@ def blueprint():
     import rerun.blueprint as rrb
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(origin='world', name='cranes (3D)'),
+            rrb.Spatial3DView(
+                origin='world', name='cranes (3D)',
+                eye_controls=rrb.EyeControls3D(position=EYE, look_target=LOOK_AT,
+                                               eye_up=(0.0, 0.0, 1.0))),
             rrb.Vertical(
                 rrb.TimeSeriesView(origin='signals/pot_voltages',
                                    name='Y: potentiometer voltages (V)'),
@@ -282,5 +296,6 @@ def blueprint():
             ),
             column_shares=[3, 2],
         ),
+        rrb.TimePanel(timeline=TIMELINE, play_state='following', state='collapsed'),
         collapse_panels=True,
     )
