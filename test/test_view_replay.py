@@ -239,3 +239,58 @@ def test_a_bag_without_crane_topics_says_what_it_has(tmp_path):
                        r'\(std_msgs/msg/Float64MultiArray\)'):
         replay(scene, tmp_path / 'bag')
     close(stream)
+
+
+def test_the_validators_bag_replays_namespace_by_namespace_past_a_corrupt_message(
+        tmp_path, capsys):
+    from rosbags.typesys import get_typestore, Stores
+    from transelevator_ros.core.bagio import BagWriter
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = store.types
+    bag = BagWriter(tmp_path / 'bag')           # the validator's writer
+    joints = {ns: bag.add_topic(f'/{ns}/joint_states', 'sensor_msgs/msg/JointState')
+              for ns in ('aisle1', 'aisle2')}
+    pots = bag.add_topic('/aisle2/pot_voltages', 'geometry_msgs/msg/Vector3Stamped')
+    for k in range(5):
+        stamp = types['builtin_interfaces/msg/Time'](sec=0, nanosec=10_000_000 * k)
+        header = types['std_msgs/msg/Header'](stamp=stamp, frame_id='')
+        for n, (ns, channel) in enumerate(joints.items()):
+            message = types['sensor_msgs/msg/JointState'](
+                header=header, name=['x_travel', 'z_lift', 'y_fork'],
+                position=np.array([0.01 * k, 0.02 * n, 0.0]), velocity=np.zeros(3),
+                effort=np.zeros(3))
+            bag.write(channel, 10_000_000 * k, bytes(store.serialize_cdr(
+                message, 'sensor_msgs/msg/JointState')))
+        vector = types['geometry_msgs/msg/Vector3Stamped'](
+            header=header, vector=types['geometry_msgs/msg/Vector3'](x=k, y=3.0, z=2.0))
+        raw = bytes(store.serialize_cdr(vector, 'geometry_msgs/msg/Vector3Stamped'))
+        bag.write(pots, 10_000_000 * k, raw[:10] if k == 2 else raw)   # one cut short
+    bag.close()
+    stream, scene = recording_to(tmp_path / 'x.rrd')
+    assert replay(scene, tmp_path / 'bag', ['aisle2']) == 9
+    close(stream)
+    assert '1 unreadable message(s) skipped' in capsys.readouterr().err
+    data = read_rrd(tmp_path / 'x.rrd')
+    assert scene.cranes == {'aisle2': 0} and not any('aisle1' in name for name in data)
+    stamps, values = series(data, '/signals/pot_voltages/aisle2')
+    assert stamps.tolist() == [0, 10_000_000, 30_000_000, 40_000_000]
+    assert values.tolist() == [[k, 2.0, 3.0] for k in (0, 1, 3, 4)]   # Y1 Y2 Y3 = x z y
+    _, where = translations(data, '/world/aisle2/carriage_link')
+    assert where[:, 0] == pytest.approx([0.01 * k for k in range(5)])
+
+
+def test_without_the_view_extra_the_command_says_how_to_install_it(tmp_path):
+    code = ('import importlib.abc, sys\n'
+            'class Hide(importlib.abc.MetaPathFinder):\n'
+            '    def find_spec(self, name, path=None, target=None):\n'
+            '        if name.split(".")[0] in ("rerun", "rerun_bindings"):\n'
+            '            raise ImportError("hidden")\n'
+            'sys.meta_path.insert(0, Hide())\n'
+            'from transelevator_ros.tools.cli import main\n'
+            'sys.exit(main(["view", "--no-viewer", "--save", "out.rrd"]))\n')
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          cwd=tmp_path, env=ENV, timeout=300)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        'view: error: the view needs rerun-sdk, not installed: '
+        "pip install 'transelevator_ros[view]'"]

@@ -50,7 +50,12 @@ class ViewError(RuntimeError):
 def build_parser() -> argparse.ArgumentParser:
     """Command-line parser of ``view``."""
     parser = argparse.ArgumentParser(
-        prog='transelevator view', description=__doc__.split('\n\n')[1].replace('``', ''))
+        prog='transelevator view',
+        description='The crane in the Rerun viewer: live (every crane on the ROS graph, or '
+        'those of --namespace) or replayed from a rosbag2 bag directory or MCAP file (the '
+        "validator's bag, simulate's .mcap): the crane in 3D, the pot and applied voltages "
+        'and joint states on simulated time, the /diagnostics statuses '
+        '(docs/visualization.md). Needs the view extra: ' + EXTRA + '.')
     parser.add_argument('source', nargs='?', metavar='BAG_OR_MCAP',
                         help='replay this rosbag2 directory or .mcap file (default: live)')
     parser.add_argument('--namespace', action='append', metavar='NS',
