@@ -294,3 +294,17 @@ def test_without_the_view_extra_the_command_says_how_to_install_it(tmp_path):
     assert done.stderr.strip().splitlines() == [
         'view: error: the view needs rerun-sdk, not installed: '
         "pip install 'transelevator_ros[view]'"]
+
+
+def test_without_a_display_the_native_viewer_is_refused_with_the_ways_that_work(
+        simulated, tmp_path):
+    bag, _ = simulated
+    env = {k: v for k, v in ENV.items() if k not in ('DISPLAY', 'WAYLAND_DISPLAY')}
+    done = subprocess.run([sys.executable, '-m', 'transelevator_ros.tools.cli', 'view',
+                           str(bag), '--save', 'out.rrd'], capture_output=True, text=True,
+                          cwd=tmp_path, env=env, timeout=300)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        'view: error: no display for the native viewer: use --web (a browser on this '
+        'machine, or SSH port forwarding) or --save FILE.rrd']
+    assert list(tmp_path.iterdir()) == []

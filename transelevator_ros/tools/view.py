@@ -200,6 +200,10 @@ class Sinks:
             print(f'view: web viewer on http://127.0.0.1:{args.web_port}/?url='
                   f'rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{args.grpc_port}%2Fproxy', file=sys.stderr)
         elif not args.no_viewer:
+            if sys.platform.startswith('linux') and not (
+                    os.environ.get('DISPLAY') or os.environ.get('WAYLAND_DISPLAY')):
+                raise ViewError('no display for the native viewer: use --web (a browser on '
+                                'this machine, or SSH port forwarding) or --save FILE.rrd')
             rr.spawn(port=args.grpc_port, connect=False, executable_path=_rerun_binary(),
                      hide_welcome_screen=True)
             sinks.append(rr.GrpcSink(url))
@@ -209,7 +213,11 @@ class Sinks:
 
     def close(self, stream, complete: bool, keep_serving: bool) -> None:
         """Flush; move a complete file into place (else drop it); keep a web viewer if asked."""
-        stream.flush()
+        lost = None
+        try:
+            stream.flush()
+        except RuntimeError as exc:    # a viewer that never connected (closed, crashed)
+            lost = exc
         stream.disconnect()
         if self.partial is not None and self.partial.exists():
             if complete:
@@ -226,6 +234,8 @@ class Sinks:
                     pass
             self.child.terminate()
             self.child.wait(timeout=10)
+        if lost is not None:
+            raise ViewError(f'the viewer did not take the data ({lost})')
 
 
 def _scene(args, stream) -> CraneScene:
