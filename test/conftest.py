@@ -31,6 +31,32 @@ from transelevator_ros.testing.domains import (allocate_domain_id, environment, 
                                                isolation_overrides, release_domain_id)
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+
+def _rerun_without_analytics():
+    """
+    Point Rerun (the view's viewer and SDK) at a config with its usage analytics off.
+
+    Rerun sends anonymous usage events to its own server unless its ``analytics.json`` (under
+    ``$XDG_CONFIG_HOME/rerun``) says otherwise or ``CI`` is set; a test sends nothing but
+    loopback traffic, so every test process and its children read this config instead.
+    """
+    import atexit
+    import json
+    import shutil
+    import tempfile
+    home = tempfile.mkdtemp(prefix='transelevator_tests_config_')
+    atexit.register(shutil.rmtree, home, True)
+    os.makedirs(os.path.join(home, 'rerun'))
+    path = os.path.join(home, 'rerun', 'analytics.json')
+    with open(path, 'w') as stream:
+        json.dump({'analytics_enabled': False, 'analytics_id': 'transelevator-tests',
+                   'metadata': {}, 'config_file_path': path,
+                   'data_dir_path': os.path.join(home, 'rerun-data')}, stream)
+    os.environ['XDG_CONFIG_HOME'] = home
+
+
+_rerun_without_analytics()
 os.environ.pop('ROS_STATIC_PEERS', None)
 os.environ.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '1')
 
