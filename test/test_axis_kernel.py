@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The compiled per-axis kernel (numba) against the reference path, Python steps and fallbacks."""
+"""The machine compiled (numba) and interpreted: one source, the reference path, the fallbacks."""
 
 from hypothesis import given, HealthCheck, settings, strategies as st
 from legacy_discrete import DiscreteModel as LegacyModel
@@ -22,7 +22,7 @@ from test_model_exactness import DT, patterns, unit_fork
 from test_model_properties import (assert_finite_in_travel_and_held_still, fraction,
                                    FUZZ_EXAMPLES, params_strategy, voltage)
 
-from transelevator_ros.core import axis_runs
+from transelevator_ros.core import axis_runs, stop_events
 from transelevator_ros.core.discrete import DiscreteModel
 from transelevator_ros.core.model import FREE, ModelError, TranselevatorModel
 from transelevator_ros.core.params import TranselevatorParams
@@ -67,30 +67,44 @@ def test_the_kernel_takes_the_steps_python_s_event_solver_takes_one_by_one():
         assert error[2::3].max() < 1e-12, k
 
 
-def test_the_compiled_loop_does_the_arithmetic_of_its_python_source():
-    # the same function run by the interpreter (its helpers compiled in both): no
-    # fast-math reordering, bit for bit
-    model = TranselevatorModel()
+def test_the_compiled_functions_are_numba_s_of_the_very_functions_the_interpreter_runs():
+    from transelevator_ros.core import axis_kernel
+    assert set(axis_kernel.COMPILED) == {fn.__name__ for fn in stop_events.PHYSICS}
+    for fn in stop_events.PHYSICS:
+        assert axis_kernel.COMPILED[fn.__name__].py_func is fn
+        assert getattr(stop_events, fn.__name__) is fn
+    assert axis_kernel.run_axis is axis_runs.compiled_kernel()
+    assert axis_kernel.run_axis.py_func is stop_events.run_axis
+
+
+@pytest.mark.parametrize('params, axis, pattern', [
+    (TranselevatorParams(), 1, 'changing every step'),
+    (unit_fork(2.0), 2, 'reversed every 2 s')], ids=['closed form (lift)', 'series (y)'])
+def test_the_compiled_run_does_the_arithmetic_of_the_interpreted_one_bit_for_bit(
+        params, axis, pattern):
+    # no fast-math reordering: the same function, compiled or interpreted, gives the same bits
+    model = TranselevatorModel(params)
     discrete = DiscreteModel(model, DT, compiled=True)
-    inputs = np.ascontiguousarray(patterns(8)['changing every step'][:5000, 1])
-    parameters = discrete._runners[1].kernel_parameters()
-    kernel = axis_runs.compiled_kernel()
+    inputs = np.ascontiguousarray(patterns(8)[pattern][:12000, axis])
+    stops = discrete._runners[axis].stops
     outs = [np.empty((inputs.shape[0], 3)) for _ in range(2)]
-    results = [run(parameters, 0.1, 0.0, 0.0, inputs, out, 0)
-               for run, out in zip((kernel, kernel.py_func), outs)]
-    assert results[0][4] > 10, 'events inside the run'
+    results = [axis_runs.compiled_kernel()(stops.parameters, 0.1, 0.0, 0.0, 0.0, inputs,
+                                           outs[0], 0, inputs.shape[0], 0),
+               stop_events.run_axis(stops.scalars, 0.1, 0.0, 0.0, 0.0, inputs.tolist(),
+                                    outs[1], 0, inputs.shape[0], 0)]
+    assert results[0][5] > 3, 'events inside the run'
     assert results[0] == results[1]
     np.testing.assert_array_equal(outs[0], outs[1])
 
 
-def test_an_axis_without_the_real_closed_form_takes_its_events_in_python():
-    # R/L = 2, km/m = 1, kb thmax/(L qmax) = 1 on y: coincident poles, expm for the events
+def test_an_axis_without_the_real_closed_form_is_run_by_the_kernel_events_included():
+    # R/L = 2, km/m = 1, kb thmax/(L qmax) = 1 on y: coincident poles, the series
     model = TranselevatorModel(unit_fork(2.0))
     inputs = patterns(9)['reversed every 2 s'][:12000]
     x0 = model.initial_state((0.1, 0.0, 0.5))
     compiled = DiscreteModel(model, DT, compiled=True)
     numpy_path = DiscreteModel(model, DT, compiled=False)
-    assert not compiled._runners[2].stops.motion.closed_form
+    assert not compiled._runners[2].stops.closed_form
     a, b = compiled.simulate(x0, inputs), numpy_path.simulate(x0, inputs)
     assert compiled._runners[2].event_steps == numpy_path._runners[2].event_steps > 0
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-11)
@@ -98,34 +112,28 @@ def test_an_axis_without_the_real_closed_form_takes_its_events_in_python():
 
 def test_without_numba_compiled_true_is_refused_and_the_numpy_path_runs(monkeypatch):
     monkeypatch.setattr(axis_runs, '_KERNEL', {'failure': 'numba is not installed (test)'})
-    monkeypatch.setattr(axis_runs, 'COMPILED_MIN_STEPS', 10)
     model = TranselevatorModel()
     with pytest.raises(ModelError, match='numba is not installed .test.*pip install numba'):
         DiscreteModel(model, DT, compiled=True)
     inputs = patterns()['random every 50 ms'][:2000]
     x0 = model.initial_state((0.1, 0.0, 0.05))
-    states = DiscreteModel(model, DT).simulate(x0, inputs)   # long enough to ask for it
+    default = DiscreteModel(model, DT)
+    assert not default.compiled
     np.testing.assert_array_equal(
-        states, DiscreteModel(model, DT, compiled=False).simulate(x0, inputs))
+        default.simulate(x0, inputs),
+        DiscreteModel(model, DT, compiled=False).simulate(x0, inputs))
 
 
-def test_runs_of_compiled_min_steps_take_the_kernel_and_shorter_ones_the_numpy_path(monkeypatch):
-    monkeypatch.setattr(axis_runs, '_KERNEL', {})   # as in a new process
-    monkeypatch.setattr(axis_runs, 'COMPILED_MIN_STEPS', 1000)
+def test_with_numba_the_default_is_the_kernel_for_every_run_length():
     model = TranselevatorModel()
     x0 = model.initial_state((0.1, 0.0, 0.05))
-    DiscreteModel(model, DT).simulate(x0, np.full((999, 3), 4.0))
-    assert axis_runs.compiled_kernel(load=False) is None
-    long_run = DiscreteModel(model, DT).simulate(x0, np.full((1000, 3), 4.0))
-    assert axis_runs.compiled_kernel(load=False) is not None
-    assert axis_runs.compiled_failure() is None
-    np.testing.assert_array_equal(
-        long_run, DiscreteModel(model, DT, compiled=True).simulate(x0, np.full((1000, 3), 4.0)))
-    # loaded or not, a shorter run takes the numpy path: its bits do not depend on the process
-    inputs = patterns(5)['changing every step'][:999]
-    np.testing.assert_array_equal(
-        DiscreteModel(model, DT).simulate(x0, inputs),
-        DiscreteModel(model, DT, compiled=False).simulate(x0, inputs))
+    for steps in (1, 7, 999):
+        inputs = patterns(5)['changing every step'][:steps]
+        default = DiscreteModel(model, DT)
+        assert default.compiled
+        np.testing.assert_array_equal(
+            default.simulate(x0, inputs),
+            DiscreteModel(model, DT, compiled=True).simulate(x0, inputs))
 
 
 def test_compiled_must_be_none_true_or_false():
@@ -170,3 +178,80 @@ def test_a_held_axis_whose_release_lies_beyond_700_time_constants_stays_held():
     assert (q, v) == (1.0, 0.0)
     assert i == pytest.approx(77.06751784981932 * np.exp(-3.6e-5), rel=1e-12)
     assert discrete.modes(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, q, v, i]))[2] != FREE
+
+
+def random_schedule(steps, seed=11):
+    """Voltages redrawn every 50 ms up to +-24 V on every axis: stops met again and again."""
+    rng = np.random.default_rng(seed)
+    held = rng.uniform(-24.0, 24.0, (steps // 50 + 1, 3))
+    return np.repeat(held, 50, axis=0)[:steps]
+
+
+SCHEDULES = {
+    'paper experiment 14 10 4 V': lambda steps: np.broadcast_to([14.0, 10.0, 4.0], (steps, 3)),
+    'random every 50 ms, +-24 V': random_schedule,
+}
+
+
+@pytest.mark.parametrize('name', list(SCHEDULES))
+def test_a_run_of_n_steps_is_the_first_n_steps_of_a_longer_one_across_2e6_steps(name):
+    # 2,000,000 steps was the length from which the kernel took over (COMPILED_MIN_STEPS)
+    model = TranselevatorModel()
+    x0 = model.initial_state((0.1, 0.0, 0.05))
+    inputs = np.ascontiguousarray(SCHEDULES[name](2_000_001))
+    longer = DiscreteModel(model, DT).simulate(x0, inputs)
+    discrete = DiscreteModel(model, DT)
+    shorter = discrete.simulate(x0, inputs[:1_999_999])
+    if name.startswith('random'):
+        assert discrete.event_steps > 10_000, 'stops met all along'
+    assert np.array_equal(shorter, longer[:2_000_000])
+
+
+@pytest.mark.parametrize('name', list(SCHEDULES))
+def test_short_runs_are_prefixes_of_each_other(name):
+    model = TranselevatorModel()
+    x0 = model.initial_state((0.1, 0.0, 0.05))
+    inputs = np.ascontiguousarray(SCHEDULES[name](5000))
+    longest = DiscreteModel(model, DT).simulate(x0, inputs)
+    for steps in (1, 2, 17, 255, 256, 257, 4999):
+        np.testing.assert_array_equal(
+            DiscreteModel(model, DT).simulate(x0, inputs[:steps]), longest[:steps + 1])
+
+
+@pytest.mark.parametrize('name', list(SCHEDULES))
+def test_k_calls_that_continue_each_other_equal_one_call_bit_for_bit(name):
+    model = TranselevatorModel()
+    x0 = model.initial_state((0.1, 0.0, 0.05))
+    inputs = np.ascontiguousarray(SCHEDULES[name](60_000))
+    whole = DiscreteModel(model, DT).simulate(x0, inputs)
+    discrete = DiscreteModel(model, DT)
+    cuts = np.sort(np.random.default_rng(3).choice(np.arange(1, 60_000), 40, replace=False))
+    pieces, x = [x0[None, :]], x0
+    for start, end in zip(np.r_[0, cuts], np.r_[cuts, 60_000]):
+        part = discrete.simulate(x, inputs[start:end])[1:]
+        pieces.append(part)
+        x = part[-1]
+    assert np.array_equal(np.concatenate(pieces), whole)
+    # held inputs by advance, as the simulation calls it: the same run
+    steps = [1, 5, 250, 3000, 7, 1]
+    u = np.array([14.0, 10.0, 4.0])
+    held = DiscreteModel(model, DT).simulate(x0, np.broadcast_to(u, (sum(steps), 3)))
+    x, rows = x0, []
+    for n in steps:
+        part = discrete.advance(x, u, n)
+        rows.append(part)
+        x = part[-1]
+    assert np.array_equal(np.concatenate(rows), held[1:])
+
+
+def test_a_run_from_a_state_no_run_ended_in_starts_afresh():
+    # the carry is kept for the exact end state only: any other start is a new run
+    model = TranselevatorModel()
+    x0 = model.initial_state((0.1, 0.0, 0.05))
+    inputs = random_schedule(3000)
+    discrete = DiscreteModel(model, DT)
+    end = discrete.simulate(x0, inputs[:1000])[-1]
+    moved = end.copy()
+    moved[0] = np.nextafter(moved[0], 1.0)
+    np.testing.assert_array_equal(discrete.simulate(moved, inputs[1000:]),
+                                  DiscreteModel(model, DT).simulate(moved, inputs[1000:]))

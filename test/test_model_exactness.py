@@ -27,11 +27,11 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
+from transelevator_ros.core import stop_events
 from transelevator_ros.core.axis_runs import BlockRecursion
 from transelevator_ros.core.discrete import DiscreteModel
 from transelevator_ros.core.model import FREE, HELD_LOWER, TranselevatorModel
 from transelevator_ros.core.params import TranselevatorParams
-from transelevator_ros.core.stop_events import find_root, FreeMotion
 
 DT = 1e-3
 STEPS = 20000
@@ -122,18 +122,29 @@ def test_a_block_recursion_of_any_length_equals_the_step_by_step_recursion():
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-13)
 
 
+def axis_vector(model, axis, kind=None):
+    """Return the parameter vector of ``axis`` (as Python floats), its kind forced if given."""
+    p = list(DiscreteModel(model, DT, compiled=False)._runners[axis].stops.scalars)
+    if kind is not None:
+        p[stop_events.KIND] = kind
+    return p
+
+
+@pytest.mark.parametrize('kind', [stop_events.CLOSED_FORM, stop_events.SERIES],
+                         ids=['closed form', 'series'])
 @pytest.mark.parametrize('axis', [0, 1, 2], ids=['x', 'z', 'y'])
-def test_the_closed_form_motion_equals_expm_over_any_part_of_a_step(axis):
+def test_the_free_motion_equals_expm_over_any_part_of_a_step(axis, kind):
     model = TranselevatorModel()
     matrix = model.augmented_axis_matrix(axis, FREE)
-    motion = FreeMotion(matrix, DT, model.params.axes[axis].travel)
-    assert motion.closed_form, 'Table 1 has well separated real poles on every axis'
+    assert axis_vector(model, axis)[stop_events.KIND] == stop_events.CLOSED_FORM, \
+        'Table 1 has well separated real poles on every axis'
+    p = axis_vector(model, axis, kind)
     rng = np.random.default_rng(axis)
     for t in np.concatenate((rng.uniform(0, DT, 20), [DT, 1e-12, 0.0])):
         z0 = np.array([0.1, rng.normal(), rng.normal(), rng.uniform(-24, 24), 1.0])
         exact = expm(matrix * t) @ z0
-        np.testing.assert_allclose(motion.state(*z0[:4], t), exact[:3], rtol=1e-12,
-                                   atol=1e-14)
+        np.testing.assert_allclose(stop_events.free_state(p, *z0[:4], t), exact[:3],
+                                   rtol=1e-12, atol=1e-14)
 
 
 def unit_fork(resistance: float) -> TranselevatorParams:
@@ -144,38 +155,48 @@ def unit_fork(resistance: float) -> TranselevatorParams:
         'y.pot_max_angle': 1.0, 'y.travel': 1.0})
 
 
-def test_the_closed_form_is_refused_where_it_would_lose_digits_and_expm_is_used():
+def test_the_closed_form_is_refused_where_it_would_lose_digits_and_the_series_is_used():
     # R/L = 2, km/m = 1, kb thmax/(L qmax) = 1: the two poles of (v, i) coincide at -1
     model = TranselevatorModel(unit_fork(2.0))
     matrix = model.augmented_axis_matrix(2, FREE)
-    motion = FreeMotion(matrix, DT, 1.0)
-    assert motion.lambdas[0] == motion.lambdas[1] == -1.0
-    assert not motion.closed_form
-    z0 = np.array([0.5, 0.01, 0.2, 3.0, 1.0])
-    np.testing.assert_array_equal(motion.state(*z0[:4], 0.3 * DT),
-                                  (expm(matrix * 0.3 * DT) @ z0)[:3])
+    p = axis_vector(model, 2)
+    assert p[stop_events.L1] == p[stop_events.L2] == -1.0
+    assert p[stop_events.KIND] == stop_events.SERIES
+    for t in (DT, 0.3 * DT, 1e-9):
+        z0 = np.array([0.5, 0.01, 0.2, 3.0, 1.0])
+        np.testing.assert_allclose(stop_events.free_state(p, *z0[:4], t),
+                                   (expm(matrix * t) @ z0)[:3], rtol=1e-15, atol=1e-16)
 
 
-def test_stop_times_are_located_to_1e_15_s():
-    # q(t) = 0.2 - 0.3 t + 40 t^2 reaches 0.1999 at a known time inside [0, 1 ms]
-    def gap(t):
-        return 0.2 - 0.3 * t + 40.0 * t * t - 0.1999, -0.3 + 80.0 * t
+@pytest.mark.parametrize('kind', [stop_events.CLOSED_FORM, stop_events.SERIES],
+                         ids=['Halley on the closed form', 'Newton on the series'])
+def test_stop_times_are_located_to_1e_15_s(kind):
+    # the lift at 10 V from mid travel, fast upwards: it reaches its upper stop in the step
+    model = TranselevatorModel()
+    p = axis_vector(model, 1, kind)
+    matrix = model.augmented_axis_matrix(1, FREE)
+    upper = model.upper_bounds[1]
+    q, v, i, u = upper - 1e-4, 0.2, 1.5, 10.0
+    end_q = stop_events.free_state(p, q, v, i, u, DT)[0]
+    assert end_q > upper
+    t, hit_q, _, _ = stop_events.stop_time(p, q, v, i, u, upper, DT, end_q)
+    # the root of q(t) = upper on expm, by bisection
+    lo, hi = 0.0, DT
+    z0 = np.array([q, v, i, u, 1.0])
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        lo, hi = ((mid, hi) if (expm(matrix * mid) @ z0)[0] < upper else (lo, mid))
+    assert abs(t - 0.5 * (lo + hi)) < 1e-15 + 4e-16 * t
+    assert abs(hit_q - upper) < 1e-15
 
-    root = (0.3 - math.sqrt(0.09 - 4 * 40.0 * 1e-4)) / 80.0
-    t = find_root(gap, 1e-3, gap(0.0)[0], gap(1e-3)[0])
-    assert abs(t - root) < 1e-15
-    # a triple root only touches: bisection still closes the bracket
-    t = find_root(lambda t: ((t - 4e-4) ** 3, 3 * (t - 4e-4) ** 2), 1e-3,
-                  (-4e-4) ** 3, (6e-4) ** 3)
-    assert abs(t - 4e-4) < 1e-9
 
-
-def test_event_steps_through_the_closed_form_equal_those_through_expm():
+def test_event_steps_through_the_closed_form_equal_those_through_the_series():
     model = TranselevatorModel()
     fast = DiscreteModel(model, DT, compiled=False)
     slow = DiscreteModel(model, DT, compiled=False)
-    for runner in slow._runners:
-        runner.stops.motion._closed_form = False   # force expm
+    for runner in slow._runners:   # force the series
+        runner.stops.parameters[stop_events.KIND] = stop_events.SERIES
+        runner.stops.scalars[stop_events.KIND] = stop_events.SERIES
     inputs = patterns(3)['changing every step'][:8000]
     x0 = model.initial_state((0.1, 0.0, 0.05))
     a, b = fast.simulate(x0, inputs), slow.simulate(x0, inputs)

@@ -13,9 +13,14 @@
 # limitations under the License.
 
 r"""
-Runs of one axis under any per-step input: block recursions, restarts by superposition.
+Runs of one axis under any per-step input: the compiled machine, or numpy blocks between events.
 
-Pure numpy.  Between events an axis in one mode follows the exact recursion
+Where numba is installed (a declared dependency), an axis runs step by step through
+:func:`~transelevator_ros.core.stop_events.run_axis` compiled (:func:`compiled_kernel`,
+:mod:`.axis_kernel`), events included, whatever the run's length.  Without it, the numpy
+path below, calling the same functions of :mod:`.stop_events` interpreted at every event:
+
+Between events an axis in one mode follows the exact recursion
 ``x[k+1] = Phi x[k] + gamma u[k] + f`` (3 states, scalar input; ``Phi, gamma, f`` the rows
 of the mode's 5x5 step map).  :class:`BlockRecursion` computes ``N`` steps of it with a few
 matrix products instead of ``N`` Python steps: the steps are cut into blocks of ``n0``; the
@@ -35,23 +40,22 @@ and ``Phi^j`` from a table built once.
 :class:`AxisRunner` runs one axis over a run of inputs.  Where events are sparse, in
 windows: each computed in the axis's current mode; its first sample where the mode would
 change (a position on or past a bound moving outward, or a held axis whose net force turned
-inward) is redone exactly by :class:`~transelevator_ros.core.stop_events.AxisStops`, and the
+inward) is redone exactly by :func:`~transelevator_ros.core.stop_events.event_step`, and the
 next window starts there; windows double while no event occurs.  Where events are dense (an
-axis chattering on a stop), step by step in Python floats, events included, until
-:data:`SCALAR_RUN` steps pass without one.
-
-Where numba is installed, :func:`run_axes` runs long runs (or every run, when asked) with
-the compiled step-by-step kernel of :mod:`.axis_kernel` instead (:func:`compiled_kernel`):
-the recursion of the bursts over the whole run, events in machine code too.
+axis chattering on a stop), step by step by the interpreted
+:func:`~transelevator_ros.core.stop_events.run_axis`, until :data:`SCALAR_RUN` steps pass
+without an event.
 """
 
 import threading
+import time
 from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from .model import FREE, HELD_LOWER, HELD_UPPER
-from .stop_events import AxisStops
+from .axis_parameters import AxisStops
+from .model import FREE, HELD_LOWER
+from .stop_events import run_axis
 
 FIRST_BLOCK = 32
 """Steps per block at the first level."""
@@ -75,20 +79,16 @@ before the burst's first event)."""
 BURST = 128
 """Longest step-by-step burst (steps written at once; a dense run takes several)."""
 
-COMPILED_MIN_STEPS = 2_000_000
-"""Steps of a run from which the compiled kernel runs it by default (importing numba and
-loading its cached code take about 0.5 s once a process, which the kernel wins back over
-about 10^6 steps with events every few steps and 7 x 10^6 with none)."""
-
 _KERNEL_LOCK = threading.Lock()
 _KERNEL: Dict[str, object] = {}
 
 
 def compiled_kernel(load: bool = True):
     """
-    Return the compiled per-axis kernel (:func:`.axis_kernel.run_axis`), or None.
+    Return the compiled :func:`~transelevator_ros.core.stop_events.run_axis`, or None.
 
-    :param load: import numba and load the kernel if not yet done (else only report)
+    :param load: import numba and load (or compile) the kernel if not yet done (else only
+        report)
     :returns: None where numba is not installed or failed (:func:`compiled_failure` says
         why), or when not loaded and ``load`` is false
     """
@@ -96,28 +96,59 @@ def compiled_kernel(load: bool = True):
         return _KERNEL.get('run_axis')
     with _KERNEL_LOCK:
         if not _KERNEL:
+            began = time.monotonic()
             try:
                 from . import axis_kernel
             except ImportError as error:   # optional dependency: pip install numba
                 _KERNEL['failure'] = f'numba is not installed ({error})'
                 return None
-            except Exception as error:   # noqa: B902 - e.g. no writable cache directory
+            except Exception as error:   # noqa: B902 - any numba failure: the numpy path
                 _KERNEL['failure'] = f'numba could not load the axis kernel ({error})'
                 return None
             try:   # compile, or load from numba's cache, now rather than in a run
-                axis_kernel.run_axis(np.zeros(axis_kernel.N_PARAMETERS), 0.0, 0.0, 0.0,
-                                     np.zeros(1), np.zeros((1, 3)), 0)
+                _warm_up(axis_kernel)
             except Exception as error:   # noqa: B902 - any numba failure: the numpy path
                 _KERNEL['failure'] = f'numba could not compile the axis kernel ({error})'
                 return None
-            _KERNEL['parameters'] = axis_kernel.parameters
+            _KERNEL['seconds'] = time.monotonic() - began
+            _KERNEL['compiled'] = bool(sum(axis_kernel.run_axis.stats.cache_misses.values()))
+            _KERNEL['cache_failure'] = axis_kernel.CACHE_FAILURE
             _KERNEL['run_axis'] = axis_kernel.run_axis
     return _KERNEL.get('run_axis')
+
+
+def _warm_up(axis_kernel) -> None:
+    """Call the kernel once with the argument types of a run (compiles or loads it)."""
+    from .stop_events import N_PARAMETERS
+    p = np.zeros(N_PARAMETERS)
+    p[2 * 5 + 2] = 1.0   # a step map that keeps the current: no division by zero
+    axis_kernel.run_axis(p, 0.0, 0.0, 0.0, 0.0, np.zeros(1), np.zeros((1, 3)), 0, 1, 0)
 
 
 def compiled_failure() -> Optional[str]:
     """Return why the compiled kernel is not available (after a load was tried), or None."""
     return _KERNEL.get('failure')
+
+
+def kernel_note() -> Optional[str]:
+    """
+    Return one line on what loading the kernel cost, where it is worth saying, else None.
+
+    Said when the load compiled (the first process after an install, about 4 s) or when the
+    compiled code cannot be cached (every process then compiles); None when the kernel came
+    from numba's cache, or was not loaded.
+    """
+    if 'run_axis' not in _KERNEL:
+        return None
+    seconds = _KERNEL['seconds']
+    if _KERNEL['cache_failure']:
+        return (f'numba cannot cache the axis kernel ({_KERNEL["cache_failure"]}): compiled '
+                f'in memory in {seconds:.1f} s, again in every process (set NUMBA_CACHE_DIR '
+                f'to a writable directory)')
+    if _KERNEL['compiled']:
+        return (f'numba compiled the axis kernel in {seconds:.1f} s (once after an install; '
+                f'later processes load it from the cache)')
+    return None
 
 
 def _powers(matrix: np.ndarray, count: int) -> np.ndarray:
@@ -284,7 +315,7 @@ class AxisRunner:
     """
     One axis over a run of per-step inputs: exact runs between exactly located events.
 
-    :param stops: the axis's stops and event solver
+    :param stops: the axis's parameters and interpreted event step
     :param step_map: ``mode -> `` exact 5x5 step map over dt
     :param window: longest window computed at once (steps)
     """
@@ -294,10 +325,8 @@ class AxisRunner:
         self.step_map = step_map
         self.window = max(int(window), 1)
         self._runs: Dict[int, ModeRuns] = {}
-        self._rows: Dict[int, Tuple[float, ...]] = {}
         self.event_steps = 0
         """Number of steps this axis took through the event solver (for benchmarks)."""
-        self._kernel_parameters: Optional[np.ndarray] = None
 
     def mode_runs(self, mode: int) -> ModeRuns:
         """Return the runs of ``mode`` (built on first use; equal stops share theirs)."""
@@ -308,13 +337,6 @@ class AxisRunner:
                 other = ModeRuns(step_map, min(self.window, SPAN))
             self._runs[mode] = other
         return self._runs[mode]
-
-    def _scalar_rows(self, mode: int) -> Tuple[float, ...]:
-        """Return the 15 entries of the step map's state rows as Python floats (cached)."""
-        if mode not in self._rows:
-            rows = np.asarray(self.step_map(mode), dtype=float)[:3, :5]
-            self._rows[mode] = tuple(rows.ravel().tolist())
-        return self._rows[mode]
 
     def first_event(self, states: np.ndarray, mode: int) -> int:
         """Return the first sample of ``states`` (n, 3) where ``mode`` no longer holds."""
@@ -344,6 +366,8 @@ class AxisRunner:
         """
         Write the states after each step into ``out`` (N, 3); return the last state.
 
+        The numpy path (no numba needed).
+
         :param x0: (q, v, i) at the start, inside the travel
         :param inputs: (N,) voltages, ``inputs[k]`` held over step k
         """
@@ -363,34 +387,20 @@ class AxisRunner:
                                                               out)
         return np.array((q, v, i))
 
-    def kernel_parameters(self) -> np.ndarray:
-        """Return this axis's parameter vector for the compiled kernel (kernel loaded)."""
-        if self._kernel_parameters is None:
-            self._kernel_parameters = _KERNEL['parameters'](
-                self.stops, self.step_map(FREE), self.step_map(HELD_LOWER),
-                self.step_map(HELD_UPPER))
-        return self._kernel_parameters
-
-    def run_compiled(self, x0, inputs: np.ndarray, out: np.ndarray) -> np.ndarray:
+    def run_compiled(self, x0, inputs: np.ndarray, out: np.ndarray,
+                     carry: float = 0.0) -> Tuple[np.ndarray, float]:
         """
         :meth:`run` by the compiled kernel (loaded by :func:`compiled_kernel`).
 
-        The kernel steps as :meth:`_burst` does, over the whole run; an event step it does
-        not solve (no real-pole closed form) comes back here for :meth:`AxisStops.step`.
+        :param carry: what the position's compensated sum lost so far (0.0 on a new run)
+        :returns: the last state, and the carry to continue the run with
         """
-        kernel, parameters = _KERNEL['run_axis'], self.kernel_parameters()
-        steps = inputs.shape[0]
         q, v, i = (float(c) for c in x0)
-        done = 0
-        while done < steps:
-            done, q, v, i, events, stuck = kernel(parameters, q, v, i, inputs, out, done)
-            self.event_steps += events
-            if stuck:
-                q, v, i = self.stops.step(q, v, i, float(inputs[done]), self.stops.dt)
-                self.event_steps += 1
-                out[done] = (q, v, i)
-                done += 1
-        return np.array((q, v, i))
+        steps = inputs.shape[0]
+        _, q, v, i, carry, events, _ = _KERNEL['run_axis'](
+            self.stops.parameters, q, v, i, float(carry), inputs, out, 0, steps, 0)
+        self.event_steps += events
+        return np.array((q, v, i)), carry
 
     def _window(self, q: float, v: float, i: float, inputs: np.ndarray, done: int,
                 window: int, out: np.ndarray):
@@ -415,64 +425,38 @@ class AxisRunner:
     def _burst(self, q: float, v: float, i: float, inputs: np.ndarray, done: int,
                out: np.ndarray):
         """
-        Step one by one in Python floats from step ``done``, events included.
+        Step one by one from step ``done`` by the interpreted ``run_axis``, events included.
 
         Ends after :data:`SCALAR_RUN` steps without an event (half as many before the
-        first), or :data:`BURST` steps;
-        returns (steps done, state, events still dense).
+        first), or :data:`BURST` steps; returns (steps done, state, events still dense).
         """
-        stops = self.stops
-        lower, upper, balance, dt = stops.lower, stops.upper, stops.balance, stops.dt
-        rows = []
-        quiet = 0
-        limit = SCALAR_RUN // 2   # until the burst's first event
-        mode, q, v = stops.mode(q, v, i)
-        a0, a1, a2, a3, a4, b0, b1, b2, b3, b4, c0, c1, c2, c3, c4 = self._scalar_rows(mode)
-        for u in inputs[done:done + BURST].tolist():
-            if quiet >= limit:
-                break
-            if mode == FREE:
-                nq = a0 * q + a1 * v + a2 * i + a3 * u + a4
-                nv = b0 * q + b1 * v + b2 * i + b3 * u + b4
-                i_next = c0 * q + c1 * v + c2 * i + c3 * u + c4
-                # as first_event: inside the travel, or on a bound not moving outward
-                ok = (lower < nq < upper or (nq == lower and nv >= 0.0)
-                      or (nq == upper and nv <= 0.0))
-            else:   # held: q and v stay, the current is first order (c0 = c1 = c4 = 0)
-                nq, nv, i_next = q, v, c2 * i + c3 * u
-                ok = i_next <= balance if mode == HELD_LOWER else i_next >= balance
-            if ok:
-                q, v, i = nq, nv, i_next
-                quiet += 1
-                rows.append((q, v, i))
-                continue
-            q, v, i = stops.step(q, v, i, u, dt)
-            self.event_steps += 1
-            quiet = 0
-            limit = SCALAR_RUN
-            rows.append((q, v, i))
-            mode, q, v = stops.mode(q, v, i)
-            a0, a1, a2, a3, a4, b0, b1, b2, b3, b4, c0, c1, c2, c3, c4 = self._scalar_rows(
-                mode)
-        out[done:done + len(rows)] = rows
-        return done + len(rows), (q, v, i), quiet < limit
+        part = inputs[done:done + BURST].tolist()
+        count, q, v, i, _, events, calm = run_axis(
+            self.stops.scalars, q, v, i, 0.0, part, out[done:done + len(part)], 0, len(part),
+            SCALAR_RUN)
+        self.event_steps += events
+        return done + count, (q, v, i), not calm
 
 
 def run_axes(runners: List[AxisRunner], x0: np.ndarray, inputs: np.ndarray,
-             out: np.ndarray, compiled: Optional[bool] = None) -> None:
+             out: np.ndarray, compiled: bool, carries=None) -> Optional[Tuple[float, ...]]:
     """
     Run every axis of ``x0`` (9,) under ``inputs`` (N, 3) into ``out`` (N, 9).
 
-    :param compiled: True: the compiled kernel (loaded if needed; the caller checked that
-        numba is there); False: the numpy path; None: the kernel if the run has
-        :data:`COMPILED_MIN_STEPS` or more and numba is installed, else the numpy path (by
-        the run's length alone, so that a run gives the same bits in every process)
+    :param compiled: True: the compiled kernel (loaded: the caller checked); False: the
+        numpy path
+    :param carries: the compiled path's per-axis carries to continue with (None: zeros)
+    :returns: the compiled path's carries after the run (None on the numpy path)
     """
     steps = inputs.shape[0]
-    if compiled or (compiled is None and steps >= COMPILED_MIN_STEPS):
-        compiled = compiled_kernel() is not None
     states = np.empty((steps, 3))   # contiguous: products write whole blocks
+    after = []
     for k, runner in enumerate(runners):
-        run = runner.run_compiled if compiled else runner.run
-        run(x0[3 * k:3 * k + 3], np.ascontiguousarray(inputs[:, k]), states)
+        u = np.ascontiguousarray(inputs[:, k])
+        if compiled:
+            carry = 0.0 if carries is None else carries[k]
+            after.append(runner.run_compiled(x0[3 * k:3 * k + 3], u, states, carry)[1])
+        else:
+            runner.run(x0[3 * k:3 * k + 3], u, states)
         out[:, 3 * k:3 * k + 3] = states
+    return tuple(after) if compiled else None

@@ -20,22 +20,24 @@ Pure numpy/scipy (no rclpy).  :class:`DiscreteModel` turns a
 simulation (:mod:`transelevator_ros.core.simulation`) and the offline tools run it.
 """
 
+from collections import OrderedDict
 import math
 from typing import Dict, Optional, Tuple
 
 import numpy as np
 from scipy.linalg import expm
 
+from .axis_parameters import axis_parameters, AxisStops
 from .axis_runs import AxisRunner, compiled_failure, compiled_kernel, run_axes
-from .model import (FREE, MAX_INPUT_VOLTAGE, ModelError, N_INPUTS,
+from .model import (FREE, HELD_LOWER, HELD_UPPER, MAX_INPUT_VOLTAGE, ModelError, N_INPUTS,
                     N_STATES, TranselevatorModel)
 from .params import AXES
-from .stop_events import AxisStops, FreeMotion, MAX_EVENTS_PER_STEP, POSITION_TOLERANCE
+from .stop_events import MAX_EVENTS_PER_STEP, POSITION_TOLERANCE
 
 __all__ = ['DiscreteModel', 'MAX_EVENTS_PER_STEP', 'POSITION_TOLERANCE']
 
-SHORT_RUN = 256
-"""Steps up to which :meth:`DiscreteModel.advance` first tries one product of stacked powers."""
+CONTINUATIONS = 64
+"""Run ends remembered per model, with their carries, so that a run from one continues it."""
 
 
 class DiscreteModel:
@@ -59,7 +61,7 @@ class DiscreteModel:
     Events inside a step: a step whose end sample has a position outside its travel, or on a
     bound with an outward velocity (or a held axis whose net force has turned inward), is
     redone for that axis from the sample before it
-    (:class:`~transelevator_ros.core.stop_events.AxisStops`): the time of the crossing inside
+    (:func:`~transelevator_ros.core.stop_events.event_step`): the time of the crossing inside
     the step is found on the exact continuous solution (|error in time| < 1e-14 s), the
     velocity is set to zero there, and the rest of the step is integrated in the new mode;
     releases are located in closed form (the held current is a first-order exponential).  So
@@ -74,10 +76,12 @@ class DiscreteModel:
     :param chunk: longest window of steps computed at once per axis (memory: a few arrays of
         chunk*3 floats); any value >= 1 gives the same states
     :param compiled: how axes are run (the same states to rounding, docs/model.md): None
-        (default) the compiled kernel for runs of
-        :data:`~transelevator_ros.core.axis_runs.COMPILED_MIN_STEPS` or more where numba is
-        installed, else the numpy path; True the compiled kernel always
-        (:class:`ModelError` without numba); False the numpy path always
+        (default) the compiled kernel where numba is installed, else the numpy path; True
+        the compiled kernel (:class:`ModelError` without numba); False the numpy path.  Never
+        by a run's length: on the compiled path a run of N steps is the first N steps of a
+        longer one, bit for bit, and a run that starts from the exact state a run of this
+        model ended in (one of its last :data:`CONTINUATIONS`) continues it with the
+        position sum's carry, so K calls that continue each other equal one call
     """
 
     def __init__(self, model: TranselevatorModel, dt: float, chunk: int = 8192,
@@ -90,24 +94,28 @@ class DiscreteModel:
             raise ModelError(f'chunk must be >= 1, got {chunk!r}')
         if compiled not in (None, True, False):
             raise ModelError(f'compiled must be None, True or False, got {compiled!r}')
-        if compiled and compiled_kernel() is None:
-            raise ModelError(f'compiled=True needs the compiled kernel: {compiled_failure()} '
-                             f'(pip install numba, or compiled=None)')
-        self.compiled = compiled
+        if compiled is not False and compiled_kernel() is None:
+            if compiled:
+                raise ModelError(f'compiled=True needs the compiled kernel: '
+                                 f'{compiled_failure()} (pip install numba, or compiled=None)')
+            compiled = False
+        self.compiled = compiled is not False
+        """Whether runs take the compiled kernel (else the numpy path)."""
         self.model = model
         self.dt = float(dt)
         self.chunk = int(chunk)
         self._axis_step_maps: Dict[Tuple[int, int], np.ndarray] = {}
-        self._stacks: Dict[Tuple[int, int, int], np.ndarray] = {}
+        self._ends: 'OrderedDict[bytes, Tuple[float, ...]]' = OrderedDict()
         self._lower = model.lower_bounds
         self._upper = model.upper_bounds
         self._balance = model.balance_currents
         self._runners = []
         for k, ax in enumerate(model.params.axes):
-            motion = FreeMotion(model.augmented_axis_matrix(k, FREE), self.dt, ax.travel)
-            stops = AxisStops(self._lower[k], self._upper[k], self._balance[k],
-                              ax.resistance / ax.inductance, ax.resistance,
-                              self.axis_step_map(k, FREE), motion, self.dt)
+            stops = AxisStops(axis_parameters(
+                model.augmented_axis_matrix(k, FREE),
+                [self.axis_step_map(k, mode) for mode in (FREE, HELD_LOWER, HELD_UPPER)],
+                self._lower[k], self._upper[k], self._balance[k], ax.resistance, self.dt,
+                ax.travel))
             self._runners.append(AxisRunner(
                 stops, lambda mode, k=k: self.axis_step_map(k, mode), self.chunk))
         aug = np.zeros((N_STATES + N_INPUTS + 1, N_STATES + N_INPUTS + 1))
@@ -146,39 +154,16 @@ class DiscreteModel:
                 self.model.augmented_axis_matrix(axis, mode) * self.dt)
         return self._axis_step_maps[key]
 
-    def _power_stack(self, modes: Tuple[int, int, int]) -> np.ndarray:
-        """State rows of Phi_modes^j, j = 1..SHORT_RUN, as a (SHORT_RUN*9, 13) array (cached)."""
-        if modes not in self._stacks:
-            size = N_STATES + N_INPUTS + 1
-            phi = np.eye(size)
-            for k, mode in enumerate(modes):
-                idx = [3 * k, 3 * k + 1, 3 * k + 2, N_STATES + k, N_STATES + N_INPUTS]
-                phi[np.ix_(idx[:3], idx)] = self.axis_step_map(k, mode)[:3]
-            stack = np.empty((SHORT_RUN, size, size))
-            stack[0] = phi
-            for j in range(1, SHORT_RUN):
-                stack[j] = phi @ stack[j - 1]
-            self._stacks[modes] = np.ascontiguousarray(
-                stack[:, :N_STATES, :]).reshape(SHORT_RUN * N_STATES, size)
-        return self._stacks[modes]
-
-    def _short_run(self, x: np.ndarray, u: np.ndarray, n: int, out: np.ndarray) -> bool:
-        """Write ``n`` <= SHORT_RUN steps under constant ``u`` if no axis meets an event."""
-        z = np.empty(N_STATES + N_INPUTS + 1)
-        modes = []
-        for k, runner in enumerate(self._runners):
-            mode, z[3 * k], z[3 * k + 1] = runner.stops.mode(
-                x[3 * k], x[3 * k + 1], x[3 * k + 2])
-            z[3 * k + 2] = x[3 * k + 2]
-            modes.append(mode)
-        z[N_STATES:N_STATES + N_INPUTS] = u
-        z[-1] = 1.0
-        states = (self._power_stack(tuple(modes))[:n * N_STATES] @ z).reshape(n, N_STATES)
-        for k, runner in enumerate(self._runners):
-            if runner.first_event(states[:, 3 * k:3 * k + 3], modes[k]) < n:
-                return False
-        out[:] = states
-        return True
+    def _run(self, x: np.ndarray, inputs: np.ndarray, out: np.ndarray) -> None:
+        """Run every axis from ``x`` into ``out``; continue the run that ended at ``x``."""
+        if not self.compiled:
+            run_axes(self._runners, x, inputs, out, False)
+            return
+        carries = self._ends.get(x.tobytes())
+        carries = run_axes(self._runners, x, inputs, out, True, carries)
+        self._ends[np.ascontiguousarray(out[-1]).tobytes()] = carries
+        while len(self._ends) > CONTINUATIONS:
+            self._ends.popitem(last=False)
 
     def modes(self, x) -> Tuple[int, int, int]:
         """Mode of each axis (FREE, HELD_LOWER or HELD_UPPER) in state ``x``."""
@@ -248,8 +233,8 @@ class DiscreteModel:
         if n < 0:
             raise ModelError(f'number of steps must be >= 0, got {n}')
         out = np.empty((n, N_STATES))
-        if n and not (n <= SHORT_RUN and self._short_run(x, u, n, out)):
-            run_axes(self._runners, x, np.broadcast_to(u, (n, N_INPUTS)), out, self.compiled)
+        if n:
+            self._run(x, np.broadcast_to(u, (n, N_INPUTS)), out)
         return out
 
     def simulate(self, x0, inputs) -> np.ndarray:
@@ -273,5 +258,5 @@ class DiscreteModel:
         out = np.empty((steps + 1, N_STATES))
         out[0] = x
         if steps:
-            run_axes(self._runners, x, inputs, out[1:], self.compiled)
+            self._run(x, inputs, out[1:])
         return out
