@@ -46,7 +46,7 @@ setup(
     description='Transelevator emulator and validator after Rubio et al. (2014).',
     license='Apache-2.0',
     tests_require=['pytest'],
-    extras_require={'test': ['pytest', 'hypothesis', 'psutil']},
+    extras_require={'test': ['pytest', 'hypothesis', 'psutil', 'mpmath==1.4.1']},
     entry_points={
         'console_scripts': [
             'sim_node = transelevator_ros.nodes.sim_node:main',

@@ -24,7 +24,8 @@ Table-1 parameter scaled by a uniform factor in 1 +- 0.3; the default ``excite``
    ratios error/SE and SE/CRLB; e_y (eq. 52) after fitting against the noise floor (eq. 52
    of the readings against the noise-free outputs);
 3. the time to identify all three axes (wall and CPU), beside the baseline of one
-   DiscreteModel run of the same schedule, measured in the same run (the machine is shared);
+   DiscreteModel run of the same schedule, measured in the same run (the machine is shared;
+   the model kernel's one-time load in the process is timed apart, before);
 4. on x, the bound reached by the default excitation beside a 20 ms PRBS, the paper's
    experiment (14 V held) and a 1 s step schedule, on the nominal model.
 """
@@ -49,6 +50,7 @@ from transelevator_ros.core.excitation import AxisExcitation, design_schedule  #
 from transelevator_ros.core.identifiability import (coefficients,  # noqa: E402
                                                     combination_value, identifiable)
 from transelevator_ros.core.identification import AxisProblem, cramer_rao  # noqa: E402
+from transelevator_ros.core.kernel_loader import compiled_failure, compiled_kernel  # noqa: E402
 from transelevator_ros.core.model import TranselevatorModel  # noqa: E402
 from transelevator_ros.core.params import AXES, TranselevatorParams  # noqa: E402
 
@@ -132,11 +134,16 @@ def main():
     args = parser.parse_args()
     schedule = design_schedule(args.duration, seed=1)
     start = time.perf_counter()
+    kernel = compiled_kernel()   # the process's one-time load, timed apart
+    load = time.perf_counter() - start
+    start = time.perf_counter()
     model = TranselevatorModel(perturbed_params(0))
     DiscreteModel(model, 1e-3).simulate(model.initial_state((0, 0, 0)), schedule.u)
     baseline = time.perf_counter() - start
     print(f'schedule: default excite, {args.duration:g} s at 1 kHz; baseline (one '
-          f'DiscreteModel run of it): {baseline:.3f} s wall')
+          f'DiscreteModel run of it): {baseline:.3f} s wall; the model kernel '
+          + (f'loaded in {load:.2f} s before' if kernel is not None
+             else f'not available ({compiled_failure()}): the numpy path'))
     print('\n1. noise-free, worst relative error of the identifiable combinations')
     for seed in range(args.rigs):
         worst = noise_free(perturbed_params(seed), schedule)

@@ -19,19 +19,30 @@ Steps/s of the model core per input pattern, against baselines measured in the s
 patterns (the paper's constant 14 10 4 V; reversed every 2 s; random every 50 ms; changing
 every step, a sine plus noise as a 1 kHz controller would send), the steps/s of
 ``DiscreteModel.simulate`` (exact ZOH with end stops) by its compiled kernel ("compiled",
-``compiled=True``, numba) and by its numpy path ("numpy path", ``compiled=False``; the
-default below 2,000,000 steps), and of three baselines on
+the default where numba is installed) and by its numpy path ("numpy path",
+``compiled=False``, the fallback without numba), and of three baselines on
 the same inputs: a plain per-step numpy loop of ``x = Ad x + Bd u + Fd`` (no stops),
 ``scipy.signal.dlsim`` and, when installed, python-control's ``forced_response`` (both
 without stops).  Each round measures everything once, in turn; the table gives the range
 over rounds, and the ratios are taken within a round (the machine is shared).  The kernel's
 one-time load in the process (importing numba, loading or compiling its machine code) is
 timed apart, before the rounds, and the largest difference between the two paths' states
-is printed per pattern.
+is printed per pattern.  Then: the cost of one short ``advance`` (1 to 256 steps at a held
+input, what sim_node asks for) per path, and the prefix property of the default path (a
+run of 1,999,999 steps is the first rows of one of 2,000,001, bit for bit, per pattern;
+``--no-prefix`` skips it).
+
+``python bench/bench_model.py --startup [--rounds 5]`` instead times sim_node from exec to
+its first publish (measured inside the node: the parent's clock before the exec against the
+child's at its first ``SampleOutputs.publish``), with numba's cache warm; ``--tree DIR``
+runs the node from another source tree (a checkout before a change) in the same rounds.
 """
 
 import argparse
 import os
+from pathlib import Path
+import subprocess
+import sys
 import time
 
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')  # as the package does, before numpy
@@ -39,8 +50,8 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')  # as the package does, befor
 import numpy as np  # noqa: E402
 from scipy import signal  # noqa: E402
 
-from transelevator_ros.core.axis_runs import compiled_failure, compiled_kernel  # noqa: E402
 from transelevator_ros.core.discrete import DiscreteModel  # noqa: E402
+from transelevator_ros.core.kernel_loader import compiled_failure, compiled_kernel  # noqa: E402
 from transelevator_ros.core.model import TranselevatorModel  # noqa: E402
 
 try:  # optional baseline
@@ -104,12 +115,88 @@ def baselines(discrete, x0, inputs, loop_steps, lib_steps):
     return runs
 
 
+def short_runs(model, x0, rounds):
+    """Print the cost of one ``advance`` of 1..256 steps at a held input, per path."""
+    u = np.array([3.0, 9.0, 1.0])
+    print('one advance(x, u, n) at a held input, us per call (median of rounds):')
+    for label, flag in (('compiled', True), ('numpy path', False)):
+        discrete = DiscreteModel(model, DT, compiled=flag)
+        row = []
+        for n in (1, 10, 100, 256):
+            discrete.advance(x0, u, n)
+            costs = []
+            for _ in range(rounds):
+                start = time.perf_counter()
+                for _ in range(200):
+                    discrete.advance(x0, u, n)
+                costs.append((time.perf_counter() - start) / 200 * 1e6)
+            row.append(f'n={n}: {np.median(costs):.1f}')
+        print(f'  {label:<26}' + ', '.join(row))
+
+
+def prefix_property(model, x0):
+    """Print, per pattern, whether 1,999,999 steps are the first rows of 2,000,001."""
+    print('prefix property of the default path (1,999,999 steps vs the first of 2,000,001):')
+    for name, inputs in input_patterns(2_000_001).items():
+        inputs = np.ascontiguousarray(inputs)
+        longer = DiscreteModel(model, DT).simulate(x0, inputs)
+        shorter = DiscreteModel(model, DT).simulate(x0, inputs[:1_999_999])
+        same = np.array_equal(shorter, longer[:2_000_000])
+        print(f'  {name:<28}{"bit for bit" if same else "DIFFERENT"}')
+        del longer, shorter
+
+
+STARTUP_CHILD = """
+import os, sys, time
+start = float(os.environ['BENCH_EXEC_TIME'])
+from transelevator_ros.nodes import sim_node, sim_outputs
+publish = sim_outputs.SampleOutputs.publish
+def first(self, *args, **kwargs):
+    publish(self, *args, **kwargs)
+    print(f'{time.time() - start:.3f}', flush=True)
+    os._exit(0)
+sim_outputs.SampleOutputs.publish = first
+sim_node.main(['--ros-args', '-p', 'lockstep:=true'])
+"""
+
+
+def startup(rounds, trees):
+    """Print sim_node's exec-to-first-publish per source tree (warm numba cache)."""
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env.setdefault('ROS_DOMAIN_ID', '150')
+    times = {tree: [] for tree in trees}
+    for round_ in range(rounds + 1):   # round 0 warms numba's cache and the disk
+        for tree in trees:
+            child_env = dict(env, BENCH_EXEC_TIME=repr(time.time()))
+            if tree != 'installed':
+                child_env['PYTHONPATH'] = tree
+            result = subprocess.run([sys.executable, '-c', STARTUP_CHILD], env=child_env,
+                                    capture_output=True, text=True, timeout=300)
+            if result.returncode != 0:
+                raise SystemExit(f'sim_node from {tree} failed: {result.stderr[-2000:]}')
+            if round_:
+                times[tree].append(float(result.stdout.split()[-1]))
+    load = os.getloadavg()[0]
+    print(f'sim_node exec to first publish, warm numba cache, {rounds} rounds '
+          f'(load average {load:.1f} on {os.cpu_count()} cores):')
+    for tree, values in times.items():
+        print(f'  {tree}: median {np.median(values):.2f} s (min {min(values):.2f}, '
+              f'max {max(values):.2f})')
+
+
 def main():
     """Run the benchmark and print its table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--steps', type=int, default=1_000_000)
     parser.add_argument('--rounds', type=int, default=3)
+    parser.add_argument('--no-prefix', action='store_true')
+    parser.add_argument('--startup', action='store_true')
+    parser.add_argument('--tree', action='append', default=[],
+                        help='with --startup: also run sim_node from this source tree')
     args = parser.parse_args()
+    if args.startup:
+        startup(args.rounds, ['installed'] + [str(Path(t).resolve()) for t in args.tree])
+        return
     model = TranselevatorModel()
     x0 = model.initial_state((0.1, 0.0, 0.05))
     patterns = input_patterns(args.steps)
@@ -147,8 +234,8 @@ def main():
     if not compiled:
         raise SystemExit(f'the compiled kernel is not available: {compiled_failure()} '
                          f'(pip install numba)')
-    print(f'compiled = DiscreteModel(compiled=True), the kernel loaded once in {load_s:.2f} s '
-          f'before the rounds; numpy path = compiled=False')
+    print(f'compiled = DiscreteModel(compiled=True), the default, the kernel loaded once in '
+          f'{load_s:.2f} s before the rounds; numpy path = compiled=False, the fallback')
     print(f'{"method":<28}{"steps/s":>24}{"x numpy loop":>16}{"x dlsim":>14}')
     worst = np.inf
     for (name, method), values in results.items():
@@ -168,6 +255,9 @@ def main():
         print('(python-control not installed: pip install control for its baseline)')
     print(f'target >= 10x the numpy loop for every pattern: '
           f'{"met" if worst >= 10 else "MISSED"} (worst round {worst:.1f}x)')
+    short_runs(model, x0, args.rounds)
+    if not args.no_prefix:
+        prefix_property(model, x0)
 
 
 if __name__ == '__main__':

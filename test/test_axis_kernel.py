@@ -14,15 +14,19 @@
 
 """The machine compiled (numba) and interpreted: one source, the reference path, the fallbacks."""
 
+import os
+import subprocess
+import sys
+
 from hypothesis import given, HealthCheck, settings, strategies as st
-from legacy_discrete import DiscreteModel as LegacyModel
 import numpy as np
 import pytest
-from test_model_exactness import DT, patterns, unit_fork
+from test_model_exactness import (assert_within_the_exactness_bounds, DT, patterns,
+                                  reference_states, unit_fork)
 from test_model_properties import (assert_finite_in_travel_and_held_still, fraction,
                                    FUZZ_EXAMPLES, params_strategy, voltage)
 
-from transelevator_ros.core import axis_runs, stop_events
+from transelevator_ros.core import kernel_loader, stop_events
 from transelevator_ros.core.discrete import DiscreteModel
 from transelevator_ros.core.model import FREE, ModelError, TranselevatorModel
 from transelevator_ros.core.params import TranselevatorParams
@@ -30,26 +34,27 @@ from transelevator_ros.core.params import TranselevatorParams
 
 def test_the_kernel_loads_where_numba_is_installed():
     # numba is a declared dependency (setup.py, requirements/runtime.txt): every test run has it
-    assert axis_runs.compiled_kernel() is not None, axis_runs.compiled_failure()
+    assert kernel_loader.compiled_kernel() is not None, kernel_loader.compiled_failure()
 
 
 @pytest.mark.parametrize('name', list(patterns()))
-def test_every_input_pattern_gives_the_states_of_the_reference_path(name):
+def test_every_input_pattern_gives_the_states_of_the_independent_reference(name):
     model = TranselevatorModel()
     inputs = patterns()[name]
     x0 = model.initial_state((0.1, 0.0, 0.05))
     compiled = DiscreteModel(model, DT, compiled=True)
     states = compiled.simulate(x0, inputs)
-    reference = LegacyModel(model, DT).simulate(x0, inputs)
     numpy_path = DiscreteModel(model, DT, compiled=False)
-    numpy_path.simulate(x0, inputs)
+    fallback = numpy_path.simulate(x0, inputs)
     assert compiled.event_steps == numpy_path.event_steps > 0
-    error = np.abs(states - reference)
     # the bounds of the numpy path in test_model_exactness.py (the current after an impact
     # moves with the impact time, which moves with the last bits of the position)
-    assert error[:, 0::3].max() < 1e-12   # m
-    assert error[:, 1::3].max() < 1e-12   # m/s
-    assert error[:, 2::3].max() < 1e-11   # A
+    assert_within_the_exactness_bounds(states, reference_states(name))
+    # the two paths: within the documented rounding (docs/model.md)
+    error = np.abs(states - fallback)
+    assert error[:, 0::3].max() <= 6.0e-14   # m
+    assert error[:, 1::3].max() <= 8.8e-13   # m/s
+    assert error[:, 2::3].max() <= 1.4e-11   # A
 
 
 def test_the_kernel_takes_the_steps_python_s_event_solver_takes_one_by_one():
@@ -73,7 +78,7 @@ def test_the_compiled_functions_are_numba_s_of_the_very_functions_the_interprete
     for fn in stop_events.PHYSICS:
         assert axis_kernel.COMPILED[fn.__name__].py_func is fn
         assert getattr(stop_events, fn.__name__) is fn
-    assert axis_kernel.run_axis is axis_runs.compiled_kernel()
+    assert axis_kernel.run_axis is kernel_loader.compiled_kernel()
     assert axis_kernel.run_axis.py_func is stop_events.run_axis
 
 
@@ -88,8 +93,9 @@ def test_the_compiled_run_does_the_arithmetic_of_the_interpreted_one_bit_for_bit
     inputs = np.ascontiguousarray(patterns(8)[pattern][:12000, axis])
     stops = discrete._runners[axis].stops
     outs = [np.empty((inputs.shape[0], 3)) for _ in range(2)]
-    results = [axis_runs.compiled_kernel()(stops.parameters, 0.1, 0.0, 0.0, 0.0, inputs,
-                                           outs[0], 0, inputs.shape[0], 0),
+    kernel = kernel_loader.compiled_kernel()
+    results = [kernel(stops.parameters, 0.1, 0.0, 0.0, 0.0, inputs, outs[0], 0,
+                      inputs.shape[0], 0),
                stop_events.run_axis(stops.scalars, 0.1, 0.0, 0.0, 0.0, inputs.tolist(),
                                     outs[1], 0, inputs.shape[0], 0)]
     assert results[0][5] > 3, 'events inside the run'
@@ -111,7 +117,7 @@ def test_an_axis_without_the_real_closed_form_is_run_by_the_kernel_events_includ
 
 
 def test_without_numba_compiled_true_is_refused_and_the_numpy_path_runs(monkeypatch):
-    monkeypatch.setattr(axis_runs, '_KERNEL', {'failure': 'numba is not installed (test)'})
+    monkeypatch.setattr(kernel_loader, '_KERNEL', {'failure': 'numba is not installed (test)'})
     model = TranselevatorModel()
     with pytest.raises(ModelError, match='numba is not installed .test.*pip install numba'):
         DiscreteModel(model, DT, compiled=True)
@@ -255,3 +261,76 @@ def test_a_run_from_a_state_no_run_ended_in_starts_afresh():
     moved[0] = np.nextafter(moved[0], 1.0)
     np.testing.assert_array_equal(discrete.simulate(moved, inputs[1000:]),
                                   DiscreteModel(model, DT).simulate(moved, inputs[1000:]))
+
+
+HIDE_NUMBA = """
+import importlib.abc, sys
+class HideNumba(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path, target=None):
+        if name == 'numba' or name.startswith('numba.'):
+            raise ImportError('numba hidden by the test')
+sys.meta_path.insert(0, HideNumba())
+"""
+
+RUN_PATTERN = """
+import sys
+import numpy as np
+from transelevator_ros.core import kernel_loader
+from transelevator_ros.core.discrete import DiscreteModel
+from transelevator_ros.core.model import TranselevatorModel
+model = TranselevatorModel()
+notes = []
+kernel_loader.on_kernel_note(notes.append)   # as sim_node logs it
+discrete = DiscreteModel(model, 1e-3)   # the kernel loads in the background
+states = discrete.simulate(model.initial_state((0.1, 0.0, 0.05)), np.load(sys.argv[1]))
+np.save(sys.argv[2], states)
+print(discrete.compiled)
+print(kernel_loader.compiled_failure())
+print(kernel_loader.kernel_note())
+print(notes)
+"""
+
+
+def run_pattern_in_a_child(tmp_path, name, prelude='', env=None):
+    """Run pattern ``name`` by DiscreteModel's default in a new process; (states, lines)."""
+    np.save(tmp_path / 'inputs.npy', patterns()[name])
+    result = subprocess.run(
+        [sys.executable, '-c', prelude + RUN_PATTERN, str(tmp_path / 'inputs.npy'),
+         str(tmp_path / 'states.npy')], capture_output=True, text=True, timeout=600,
+        env=dict(os.environ, **(env or {})))
+    assert result.returncode == 0, result.stderr
+    return np.load(tmp_path / 'states.npy'), result.stdout.splitlines()
+
+
+@pytest.mark.parametrize('name', ['random every 50 ms', 'changing every step'])
+def test_an_install_without_numba_runs_the_fallback_to_the_documented_rounding(tmp_path, name):
+    states, (compiled, failure, note, notes) = run_pattern_in_a_child(tmp_path, name,
+                                                                      HIDE_NUMBA)
+    assert compiled == 'False' and 'numba is not installed' in failure and note == 'None'
+    assert notes == '[]'
+    model = TranselevatorModel()
+    here = DiscreteModel(model, DT).simulate(model.initial_state((0.1, 0.0, 0.05)),
+                                             patterns()[name])
+    error = np.abs(states - here)
+    assert 0.0 < error.max(), 'two paths: rounding differs somewhere'
+    assert error[:, 0::3].max() <= 6.0e-14   # m
+    assert error[:, 1::3].max() <= 8.8e-13   # m/s
+    assert error[:, 2::3].max() <= 1.4e-11   # A
+
+
+def test_where_no_cache_directory_is_writable_the_kernel_compiles_in_memory_and_says_so(
+        tmp_path):
+    # numba's cache only in NUMBA_CACHE_DIR, and that under a regular file: not writable
+    # whoever runs the test (a read-only install whose other cache places fail the same way)
+    (tmp_path / 'a file').write_text('')
+    env = {'NUMBA_CACHE_DIR': str(tmp_path / 'a file' / 'cache'),
+           'NUMBA_CACHE_LOCATOR_CLASSES': 'UserProvidedCacheLocator'}
+    states, (compiled, failure, note, notes) = run_pattern_in_a_child(
+        tmp_path, 'random every 50 ms', env=env)
+    assert compiled == 'True' and failure == 'None'
+    assert note.startswith('numba cannot cache the axis kernel (cannot cache function')
+    assert 'compiled in memory in' in note and 'again in every process' in note
+    assert notes == repr([note]), 'said once, to who listens'
+    model = TranselevatorModel()
+    np.testing.assert_array_equal(states, DiscreteModel(model, DT).simulate(
+        model.initial_state((0.1, 0.0, 0.05)), patterns()['random every 50 ms']))

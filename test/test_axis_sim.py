@@ -100,3 +100,24 @@ def test_a_nearly_singular_step_map_still_simulates():
     fast = c._replace(a1=c.a1 * 100, a0=c.a0 * 100, b0=c.b0 * 100)   # fast pole far past dt
     y = AxisSimulator(fast, DT).simulate(np.full(1000, 5.0), y0=1.0)
     assert np.all(np.isfinite(y)) and y[-1] > 1.0
+
+
+def test_a_periodic_orbit_repeated_to_the_last_bits_is_not_taken_for_a_clipped_adc():
+    # the machine repeats a periodic orbit to the last bits (compensated position sum): its
+    # top reading recurs every period, as every other phase's does; an ADC's full scale
+    # holds many readings, each code below it only a few
+    from transelevator_ros.core.calibration import _plateau
+    c = coefficients(TranselevatorParams(), 0)
+    sim = AxisSimulator(c, DT)
+    u = np.tile(np.repeat([24.0, -24.0], 30), 500)   # bang-bang, 60 ms period
+    y = sim.simulate(u, y0=0.2 * c.vmax)
+    obs = np.arange(0, u.size + 1, 10)
+    readings = y[obs]
+    top = readings.max()
+    assert np.sum(readings == top) > 100, 'the top reading recurs bit for bit'
+    sigma = 1e-3 * c.vmax
+    assert _plateau(readings, obs, sigma, u, DT, c)[2] is False
+    rng = np.random.default_rng(0)
+    clipped = np.minimum(np.round((readings + rng.normal(0, sigma, readings.size)
+                                   + 0.9 * c.vmax - top) / 2.4e-3) * 2.4e-3, 0.9 * c.vmax)
+    assert _plateau(clipped, obs, sigma, u, DT, c)[2] is True

@@ -13,16 +13,18 @@
 # limitations under the License.
 
 """
-The numpy path against the reference path it replaced, an extended-precision loop and expm.
+The numpy path against an independent 30-digit reference, an extended-precision loop and expm.
 
-``legacy_discrete`` is the stepping as it was before issue 17 (powers of the 13x13 step map
-per run of constant input, ``brentq`` on ``expm`` for stop times).  The compiled kernel is
-tested in test_axis_kernel.py; here every model asks for the numpy path (``compiled=False``).
+``mp_reference`` shares no code with the package (mpmath's expm and findroot on the model
+written from its parameters).  The compiled kernel is tested in test_axis_kernel.py; here
+every model asks for the numpy path (``compiled=False``).
 """
 
+import functools
 import math
 
-from legacy_discrete import DiscreteModel as LegacyModel
+from mp_reference import ReferenceModel
+import mpmath
 import numpy as np
 import pytest
 from scipy.linalg import expm
@@ -52,22 +54,66 @@ def patterns(seed=0):
     }
 
 
-@pytest.mark.parametrize('name', list(patterns()))
-def test_every_input_pattern_gives_the_states_of_the_reference_path(name):
+@functools.lru_cache(maxsize=None)
+def reference_states(name):
+    """Return the 30-digit reference's trajectory of pattern ``name`` (computed once)."""
     model = TranselevatorModel()
-    inputs = patterns()[name]
-    x0 = model.initial_state((0.1, 0.0, 0.05))
-    fast = DiscreteModel(model, DT, compiled=False)
-    states = fast.simulate(x0, inputs)
-    reference = LegacyModel(model, DT).simulate(x0, inputs)
-    assert fast.event_steps > 0, 'every pattern meets the stops'
+    return ReferenceModel(model.params, DT).simulate(model.initial_state((0.1, 0.0, 0.05)),
+                                                     patterns()[name])
+
+
+def assert_within_the_exactness_bounds(states, reference):
+    """Assert the package's ``states`` are within 1e-12 m, 1e-12 m/s, 1e-11 A of ``reference``."""
     error = np.abs(states - reference)
     assert error[:, 0::3].max() < 1e-12   # m
     assert error[:, 1::3].max() < 1e-12   # m/s
     # an impact changes the slope of the current by c|v| (c = kb thmax / (L qmax)): the
-    # 1e-14 m by which the rounding of the two paths differs before it moves it by 3e-14 s,
-    # and the current after it by up to ~4e-12 A
+    # 1e-14 m by which the rounding moves it moves the impact by 3e-14 s, and the current
+    # after it by up to ~4e-12 A
     assert error[:, 2::3].max() < 1e-11   # A
+
+
+@pytest.mark.parametrize('name', list(patterns()))
+def test_every_input_pattern_gives_the_states_of_the_independent_reference(name):
+    model = TranselevatorModel()
+    fast = DiscreteModel(model, DT, compiled=False)
+    states = fast.simulate(model.initial_state((0.1, 0.0, 0.05)), patterns()[name])
+    assert fast.event_steps > 0, 'every pattern meets the stops'
+    assert_within_the_exactness_bounds(states, reference_states(name))
+
+
+def test_the_reference_steps_to_1e_20_of_one_exponential_over_the_whole_run():
+    # mid travel of a 4 m machine, a constant input, no event: 20,000 fixed-point steps of
+    # the reference against expm over 20 s in one product (both in 30 digits)
+    base = TranselevatorParams()
+    params = base.with_flat({
+        **{f'{a}.travel': 4.0 for a in 'xzy'},
+        **{f'{a}.pot_max_angle': ax.transmission * 4.0 for a, ax in zip('xzy', base.axes)}})
+    model = TranselevatorModel(params)
+    u = np.array([0.02, model.balance_currents[1] * params.z.resistance + 0.001, -0.03])
+    x0 = model.initial_state((2.0, 2.0, 2.0))
+    reference = ReferenceModel(params, DT)
+    states = reference.simulate(x0, np.tile(u, (STEPS, 1)))
+    assert reference.events == 0
+    with mpmath.workdps(30):
+        for k, axis in enumerate(reference.axes):
+            z = mpmath.matrix([*(mpmath.mpf(float(c)) for c in x0[3 * k:3 * k + 3]),
+                               mpmath.mpf(float(u[k])), 1])
+            exact = mpmath.expm(axis.matrix * STEPS * axis.dt) * z
+            for j in range(3):
+                assert abs(states[-1, 3 * k + j] - exact[j]) <= 1e-20 + 2 ** -53 * abs(exact[j])
+
+
+def test_the_reference_s_modal_motion_equals_mpmath_s_expm():
+    reference = ReferenceModel(TranselevatorParams(), DT)
+    with mpmath.workdps(30):
+        for axis in reference.axes:
+            state, u = (mpmath.mpf('0.1'), mpmath.mpf('0.3'), mpmath.mpf('2.5')), mpmath.mpf(7)
+            for t in ('1e-9', '3e-4', '1e-3'):
+                t = mpmath.mpf(t)
+                z = mpmath.expm(axis.matrix * t) * mpmath.matrix([*state, u, 1])
+                for got, want in zip(axis.modal(state, u, t), z):
+                    assert abs(got - want) < 1e-25
 
 
 @pytest.mark.parametrize('chunk', [1, 7, 256, 8192], ids=lambda c: f'chunk {c}')

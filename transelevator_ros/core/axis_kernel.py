@@ -16,7 +16,7 @@
 The machine's functions compiled by numba: ``njit`` of the very functions of stop_events.
 
 Optional: this module imports numba, and only
-:func:`~transelevator_ros.core.axis_runs.compiled_kernel` imports it.  It compiles no copy:
+:func:`~transelevator_ros.core.kernel_loader.compiled_kernel` imports it.  It compiles no copy:
 each function of :data:`~transelevator_ros.core.stop_events.PHYSICS` is registered with
 ``numba.extending.register_jitable`` (so a compiled function calling it calls it compiled)
 and wrapped by ``numba.njit(cache=True)``; ``COMPILED[name].py_func`` is the function the

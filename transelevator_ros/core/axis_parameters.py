@@ -20,6 +20,7 @@ One axis's parameter vector from the model (its kind of motion chosen), and its 
 """
 
 import math
+from typing import Dict
 
 import numpy as np
 from scipy.linalg import expm
@@ -73,6 +74,26 @@ def axis_parameters(matrix: np.ndarray, maps, lower: float, upper: float, balanc
     """
     matrix = np.asarray(matrix, dtype=float)
     free_map, lower_map, upper_map = (np.asarray(m, dtype=float) for m in maps)
+    key = (matrix.tobytes(), free_map.tobytes(), lower_map.tobytes(), upper_map.tobytes(),
+           float(lower), float(upper), float(balance), float(resistance), float(dt),
+           float(travel), float(tolerance))
+    if key not in _BUILT:
+        _BUILT[key] = _build(matrix, free_map, lower_map, upper_map, lower, upper, balance,
+                             resistance, dt, travel, tolerance)
+        while len(_BUILT) > BUILT_KEPT:
+            _BUILT.pop(next(iter(_BUILT)))
+    return _BUILT[key].copy()
+
+
+BUILT_KEPT = 64
+"""Parameter vectors kept (a model rebuilt with the same parameters skips the check)."""
+
+_BUILT: Dict[tuple, np.ndarray] = {}
+
+
+def _build(matrix, free_map, lower_map, upper_map, lower, upper, balance, resistance, dt,
+           travel, tolerance) -> np.ndarray:
+    """:func:`axis_parameters` without its cache."""
     p = np.zeros(N_PARAMETERS)
     p[A0:C4 + 1] = free_map[:3, :5].ravel()
     p[LOWER_DECAY], p[LOWER_GAIN] = lower_map[2, 2], lower_map[2, 3]

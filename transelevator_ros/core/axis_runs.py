@@ -16,8 +16,9 @@ r"""
 Runs of one axis under any per-step input: the compiled machine, or numpy blocks between events.
 
 Where numba is installed (a declared dependency), an axis runs step by step through
-:func:`~transelevator_ros.core.stop_events.run_axis` compiled (:func:`compiled_kernel`,
-:mod:`.axis_kernel`), events included, whatever the run's length.  Without it, the numpy
+:func:`~transelevator_ros.core.stop_events.run_axis` compiled (loaded by
+:mod:`.kernel_loader`, compiled by :mod:`.axis_kernel`), events included, whatever the
+run's length.  Without it, the numpy
 path below, calling the same functions of :mod:`.stop_events` interpreted at every event:
 
 Between events an axis in one mode follows the exact recursion
@@ -47,13 +48,12 @@ axis chattering on a stop), step by step by the interpreted
 without an event.
 """
 
-import threading
-import time
 from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
 from .axis_parameters import AxisStops
+from .kernel_loader import compiled_kernel
 from .model import FREE, HELD_LOWER
 from .stop_events import run_axis
 
@@ -78,77 +78,6 @@ before the burst's first event)."""
 
 BURST = 128
 """Longest step-by-step burst (steps written at once; a dense run takes several)."""
-
-_KERNEL_LOCK = threading.Lock()
-_KERNEL: Dict[str, object] = {}
-
-
-def compiled_kernel(load: bool = True):
-    """
-    Return the compiled :func:`~transelevator_ros.core.stop_events.run_axis`, or None.
-
-    :param load: import numba and load (or compile) the kernel if not yet done (else only
-        report)
-    :returns: None where numba is not installed or failed (:func:`compiled_failure` says
-        why), or when not loaded and ``load`` is false
-    """
-    if 'run_axis' in _KERNEL or 'failure' in _KERNEL or not load:
-        return _KERNEL.get('run_axis')
-    with _KERNEL_LOCK:
-        if not _KERNEL:
-            began = time.monotonic()
-            try:
-                from . import axis_kernel
-            except ImportError as error:   # optional dependency: pip install numba
-                _KERNEL['failure'] = f'numba is not installed ({error})'
-                return None
-            except Exception as error:   # noqa: B902 - any numba failure: the numpy path
-                _KERNEL['failure'] = f'numba could not load the axis kernel ({error})'
-                return None
-            try:   # compile, or load from numba's cache, now rather than in a run
-                _warm_up(axis_kernel)
-            except Exception as error:   # noqa: B902 - any numba failure: the numpy path
-                _KERNEL['failure'] = f'numba could not compile the axis kernel ({error})'
-                return None
-            _KERNEL['seconds'] = time.monotonic() - began
-            _KERNEL['compiled'] = bool(sum(axis_kernel.run_axis.stats.cache_misses.values()))
-            _KERNEL['cache_failure'] = axis_kernel.CACHE_FAILURE
-            _KERNEL['run_axis'] = axis_kernel.run_axis
-    return _KERNEL.get('run_axis')
-
-
-def _warm_up(axis_kernel) -> None:
-    """Call the kernel once with the argument types of a run (compiles or loads it)."""
-    from .stop_events import N_PARAMETERS
-    p = np.zeros(N_PARAMETERS)
-    p[2 * 5 + 2] = 1.0   # a step map that keeps the current: no division by zero
-    axis_kernel.run_axis(p, 0.0, 0.0, 0.0, 0.0, np.zeros(1), np.zeros((1, 3)), 0, 1, 0)
-
-
-def compiled_failure() -> Optional[str]:
-    """Return why the compiled kernel is not available (after a load was tried), or None."""
-    return _KERNEL.get('failure')
-
-
-def kernel_note() -> Optional[str]:
-    """
-    Return one line on what loading the kernel cost, where it is worth saying, else None.
-
-    Said when the load compiled (the first process after an install, about 4 s) or when the
-    compiled code cannot be cached (every process then compiles); None when the kernel came
-    from numba's cache, or was not loaded.
-    """
-    if 'run_axis' not in _KERNEL:
-        return None
-    seconds = _KERNEL['seconds']
-    if _KERNEL['cache_failure']:
-        return (f'numba cannot cache the axis kernel ({_KERNEL["cache_failure"]}): compiled '
-                f'in memory in {seconds:.1f} s, again in every process (set NUMBA_CACHE_DIR '
-                f'to a writable directory)')
-    if _KERNEL['compiled']:
-        return (f'numba compiled the axis kernel in {seconds:.1f} s (once after an install; '
-                f'later processes load it from the cache)')
-    return None
 
 
 def _powers(matrix: np.ndarray, count: int) -> np.ndarray:
@@ -397,7 +326,7 @@ class AxisRunner:
         """
         q, v, i = (float(c) for c in x0)
         steps = inputs.shape[0]
-        _, q, v, i, carry, events, _ = _KERNEL['run_axis'](
+        _, q, v, i, carry, events, _ = compiled_kernel()(
             self.stops.parameters, q, v, i, float(carry), inputs, out, 0, steps, 0)
         self.event_steps += events
         return np.array((q, v, i)), carry
@@ -451,11 +380,16 @@ def run_axes(runners: List[AxisRunner], x0: np.ndarray, inputs: np.ndarray,
     steps = inputs.shape[0]
     states = np.empty((steps, 3))   # contiguous: products write whole blocks
     after = []
+    kernel = compiled_kernel() if compiled else None
     for k, runner in enumerate(runners):
         u = np.ascontiguousarray(inputs[:, k])
-        if compiled:
-            carry = 0.0 if carries is None else carries[k]
-            after.append(runner.run_compiled(x0[3 * k:3 * k + 3], u, states, carry)[1])
+        if compiled:   # run_compiled, inline: a short advance is mostly this overhead
+            q, v, i = x0[3 * k:3 * k + 3].tolist()
+            _, q, v, i, carry, events, _ = kernel(
+                runner.stops.parameters, q, v, i, 0.0 if carries is None else carries[k], u,
+                states, 0, steps, 0)
+            runner.event_steps += events
+            after.append(carry)
         else:
             runner.run(x0[3 * k:3 * k + 3], u, states)
         out[:, 3 * k:3 * k + 3] = states

@@ -13,11 +13,10 @@
 # limitations under the License.
 
 r"""
-One axis of the model in output units, simulated fast (exact ZOH with end stops).
+One axis of the model in output units: the one machine, its states and parameters scaled.
 
-The identification simulates each axis hundreds of times, so it needs a per-axis simulator
-that costs a few vectorised filter passes, not a Python loop per step.  In output units
-(docs/identification.md) an axis of eqs. 40-48 with ``y = (Vomax/qmax) q`` is
+The identification simulates each axis hundreds of times in output units
+(docs/identification.md).  An axis of eqs. 40-48 with ``y = (Vomax/qmax) q`` is
 
 .. math::
 
@@ -26,33 +25,25 @@ that costs a few vectorised filter passes, not a Python loop per step.  In outpu
 
 with ``a`` the net acceleration in V/s^2 (motor force minus weight), ``a1 = R/L``,
 ``a0 = km kb (thmax/qmax)/(m L)``, ``b0 = km Vomax/(qmax m L)`` and the holding voltage
-``U_h = m g R / km`` (zero off the lift).  The stops are ``y = 0`` and ``y = Vomax``; at a stop
-``w = 0`` and ``a`` relaxes as ``a' = -a1 a + b0 (U - U_h)`` (the held current of
-:class:`~transelevator_ros.core.discrete.DiscreteModel`) until it points inward.  The rules
-are those of ``DiscreteModel`` (same events, located inside the step on the exact solution),
-so both give the same outputs to rounding.
-
-Free runs use the Cayley-Hamilton recursion of the exact (w, a) step map, run by
-``scipy.signal.lfilter``; y is the cumulative sum of its exact increments.  Held runs are a
-first-order filter.  Only the steps in which a stop is reached or left go through the scalar
-event solver.
+``U_h = m g R / km`` (zero off the lift).  That is the machine's axis
+(:mod:`~transelevator_ros.core.stop_events`) with ``q = y``, ``v = w`` and ``i = a + g``
+(a map, not a second simulator): ``km/m = 1``, ``kb thmax/(L qmax) = a0``, ``R/L = a1``,
+``1/L = b0``, gravity ``g = U_h b0 / a1`` (so the held current ``i' = -a1 i + b0 U`` is
+``a' = -a1 a + b0 (U - U_h)``), ``R = a1 / b0``, stops at ``y = 0`` and ``y = Vomax``.  It is
+run by the compiled kernel where numba is installed, else by the numpy path
+(:mod:`.axis_runs`), as :class:`~transelevator_ros.core.discrete.DiscreteModel` runs its
+axes, so both give the same outputs to rounding.
 """
 
-import math
 from typing import NamedTuple, Tuple
 
 import numpy as np
 from scipy.linalg import expm
-from scipy.signal import lfilter
 
-FREE, HELD_LOWER, HELD_UPPER = 0, -1, 1
-"""Mode of the axis (the values of :mod:`transelevator_ros.core.model`)."""
-
-MAX_EVENTS_PER_STEP = 16
-"""Stop/release events handled inside one step (as in DiscreteModel)."""
-
-MAX_CHUNK = 1 << 16
-"""Longest run computed by one filter pass."""
+from .axis_parameters import axis_parameters, AxisStops
+from .axis_runs import AxisRunner
+from .kernel_loader import compiled_kernel
+from .model import FREE
 
 POSITION_TOLERANCE = 1e-12
 """Relative (to Vomax) distance past a stop that is clamped instead of event-located."""
@@ -79,32 +70,32 @@ class AxisSimulator:
 
     :param coefficients: :class:`AxisCoefficients`
     :param dt: step, s
-    :param chunk: first run computed by one filter pass; runs without an event grow x4
+    :param chunk: longest window of the numpy path (steps; without numba)
     """
 
-    def __init__(self, coefficients: AxisCoefficients, dt: float, chunk: int = 256):
+    def __init__(self, coefficients: AxisCoefficients, dt: float, chunk: int = 8192):
         self.c = AxisCoefficients(*(float(v) for v in coefficients))
         self.dt = float(dt)
-        self.chunk = int(chunk)
         a1, a0, b0 = self.c.a1, self.c.a0, self.c.b0
         self.matrix = np.array([[0.0, 1.0, 0.0, 0.0],
                                 [0.0, 0.0, 1.0, 0.0],
                                 [0.0, -a0, -a1, b0],
                                 [0.0, 0.0, 0.0, 0.0]])
-        phi = expm(self.matrix * self.dt)
-        self.phi = phi
-        block, gamma = phi[1:3, 1:3], phi[1:3, 3]
-        trace, det = block[0, 0] + block[1, 1], np.linalg.det(block)
-        shifted = (block - trace * np.eye(2)) @ gamma
-        self._den = np.array([1.0, -trace, det])
-        self._num = [np.array([gamma[0], shifted[0]]), np.array([gamma[1], shifted[1]])]
-        self._trace, self._det = trace, det
-        self._adjugate = np.array([[block[1, 1], -block[0, 1]], [-block[1, 0], block[0, 0]]])
-        self._row = phi[0, 1:3]
-        self._gamma_y = phi[0, 3]
-        self._decay = math.exp(-a1 * self.dt)
-        self._held_gain = -math.expm1(-a1 * self.dt) * b0 / a1
-        self._tol = POSITION_TOLERANCE * self.c.vmax
+        self.phi = expm(self.matrix * self.dt)
+        """The free step map on (y, w, a, U - U_h) (4x4; a prediction without stops)."""
+        self.gravity = self.c.hold * b0 / a1
+        """The machine's gravity in these units: ``i = a + gravity``."""
+        free = np.zeros((5, 5))
+        free[0, 1], free[1, 2], free[1, 4] = 1.0, 1.0, -self.gravity
+        free[2, 1], free[2, 2], free[2, 3] = -a0, -a1, b0
+        held = np.zeros((5, 5))
+        held[2, 2], held[2, 3] = -a1, b0
+        free_map, held_map = expm(free * self.dt), expm(held * self.dt)
+        self.stops = AxisStops(axis_parameters(
+            free, (free_map, held_map, held_map), 0.0, self.c.vmax, self.gravity, a1 / b0,
+            self.dt, self.c.vmax, POSITION_TOLERANCE * self.c.vmax))
+        self._runner = AxisRunner(self.stops, lambda mode: free_map if mode == FREE
+                                  else held_map, chunk)
 
     # --- initial state -----------------------------------------------------------------
     def rest_state(self, y0: float) -> Tuple[float, float, float]:
@@ -114,122 +105,14 @@ class AxisSimulator:
     # --- modes -------------------------------------------------------------------------
     def mode(self, y: float, w: float, a: float) -> Tuple[int, float, float]:
         """Mode from a state; returns (mode, y, w) put on the stop (DiscreteModel rules)."""
-        if y <= 0.0:
-            y = 0.0
-            if w <= 0.0:
-                w = 0.0
-                if a <= 0.0:
-                    return HELD_LOWER, y, w
-        elif y >= self.c.vmax:
-            y = self.c.vmax
-            if w >= 0.0:
-                w = 0.0
-                if a >= 0.0:
-                    return HELD_UPPER, y, w
-        return FREE, y, w
-
-    # --- one step through the event solver ---------------------------------------------
-    def _free_partial(self, state: np.ndarray, u: float, tau: float) -> np.ndarray:
-        step = expm(self.matrix * tau)
-        return step[:3, :3] @ state + step[:3, 3] * u
-
-    def _crossing(self, state: np.ndarray, end: float, u: float, bound: float,
-                  remaining: float):
-        """Root in (0, remaining] of y(tau) = bound (safeguarded Newton), and its state."""
-        sign = 1.0 if bound == 0.0 else -1.0   # sign * (y - bound) is >= 0 at 0, < 0 at end
-        lo, hi = 0.0, remaining
-        start_gap = state[0] - bound
-        tau = remaining * start_gap / (start_gap - (end - bound))   # secant first guess
-        z = self._free_partial(state, u, tau)
-        for _ in range(100):
-            gap = z[0] - bound
-            if sign * gap >= 0.0:
-                lo = tau
-            else:
-                hi = tau
-            newton = tau - gap / z[1] if z[1] != 0.0 else -1.0
-            if gap == 0.0 or abs(newton - tau) <= 1e-15 or hi - lo <= 1e-15:
-                break
-            tau = newton if lo < newton < hi else 0.5 * (lo + hi)
-            z = self._free_partial(state, u, tau)
-        return tau, z
+        return self.stops.mode(y, w, a + self.gravity)
 
     def event_step(self, y: float, w: float, a: float, u: float) -> Tuple[float, float, float]:
-        """
-        Advance one step of ``dt`` from (y, w, a) under the net input ``u = U - U_h``.
-
-        Stops and releases inside the step are located on the exact solution, as in
-        ``DiscreteModel._axis_event_step`` (same rules, output units).
-        """
-        vmax, a1 = self.c.vmax, self.c.a1
-        held_a = self.c.b0 * u / a1
-        remaining = self.dt
-        released = False
-        for _ in range(MAX_EVENTS_PER_STEP):
-            if remaining <= 0.0:
-                break
-            mode = FREE
-            if not released:
-                mode, y, w = self.mode(y, w, a)
-            if mode != FREE:
-                # held: a(t) = held_a + (a0 - held_a) exp(-a1 t); it leaves where a crosses 0
-                leaves = held_a > 0.0 if mode == HELD_LOWER else held_a < 0.0
-                t_release = math.inf
-                if leaves and a == 0.0:
-                    t_release = 0.0
-                elif leaves:   # a ratio that underflows to 0: no release within the step
-                    ratio = -held_a / (a - held_a)
-                    t_release = -math.log(ratio) / a1 if ratio > 0.0 else math.inf
-                if t_release >= remaining:
-                    a = held_a + (a - held_a) * math.exp(-a1 * remaining)
-                    remaining = 0.0
-                else:
-                    a = 0.0
-                    remaining -= t_release
-                    released = True
-                continue
-            released = False
-            state = np.array([y, w, a])
-            end = (self.phi[:3, :3] @ state + self.phi[:3, 3] * u if remaining == self.dt
-                   else self._free_partial(state, u, remaining))
-            if -self._tol <= end[0] <= vmax + self._tol:
-                y, w, a = end
-                if y < 0.0:    # within tolerance past a stop: on it, outward speed lost
-                    y, w = 0.0, max(w, 0.0)
-                elif y > vmax:
-                    y, w = vmax, min(w, 0.0)
-                remaining = 0.0
-                break
-            bound = 0.0 if end[0] < 0.0 else vmax
-            tau, hit = self._crossing(state, end[0], u, bound, remaining)
-            y, w, a = bound, 0.0, hit[2]   # inelastic stop: velocity lost at the bound
-            remaining -= tau
-        if remaining > 0.0:   # event budget spent: stay on the stop for the rest of the step
-            mode, y, w = self.mode(y, w, a)
-            a = held_a + (a - held_a) * math.exp(-a1 * remaining)
-            if mode == FREE:
-                w = 0.0
-        return float(y), float(w), float(a)
+        """Advance one step of ``dt`` from (y, w, a) under the net input ``u = U - U_h``."""
+        y, w, i = self.stops.step(y, w, a + self.gravity, u + self.c.hold, self.dt)
+        return y, w, i - self.gravity
 
     # --- runs --------------------------------------------------------------------------
-    def _free_run(self, w: float, a: float, u: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-        """
-        Velocity and acceleration at steps 0..n of a free run under inputs ``u`` (n,).
-
-        Each component obeys v[p+1] = tr v[p] - det v[p-1] + (input terms) (Cayley-Hamilton
-        on the 2x2 step map Phi); the filter state starts from v[0] and the state one step
-        before it with zero input, det * v[-1] = adj(Phi) v[0] (no inverse: Phi may be
-        nearly singular for a fast pole).
-        """
-        start = np.array([w, a])
-        before = self._adjugate @ start   # det * Phi^-1 v[0]
-        out = []
-        for k in range(2):
-            zi = np.array([self._trace * start[k] - before[k], -self._det * start[k]])
-            values = lfilter(self._num[k], self._den, u, zi=zi)[0]
-            out.append(np.concatenate(([start[k]], values)))
-        return out[0], out[1]
-
     def simulate(self, u, state=None, y0: float = 0.0) -> np.ndarray:
         """
         Return the outputs y (V) at steps 0..N under per-step inputs ``u`` (N,).
@@ -238,46 +121,16 @@ class AxisSimulator:
 
         :param state: initial (y, w, a); default :meth:`rest_state` at ``y0``
         """
-        net = np.asarray(u, dtype=float) - self.c.hold
-        n = net.shape[0]
-        y_out = np.empty(n + 1)
+        inputs = np.ascontiguousarray(u, dtype=float)
         y, w, a = self.rest_state(y0) if state is None else (float(v) for v in state)
         y = min(max(y, 0.0), self.c.vmax)
-        y_out[0] = y
-        k = 0
-        size = self.chunk
-        while k < n:
-            mode, y, w = self.mode(y, w, a)
-            count = min(size, n - k)
-            size = min(4 * size, MAX_CHUNK)
-            seg = net[k:k + count]
-            if mode == FREE:
-                ws, accs = self._free_run(w, a, seg)
-                ys = y + np.cumsum(self._row[0] * ws[:-1] + self._row[1] * accs[:-1]
-                                   + self._gamma_y * seg)
-                bad = (ys < 0.0) | (ys > self.c.vmax)
-                first = int(bad.argmax()) if bad.any() else count
-                y_out[k + 1:k + first + 1] = ys[:first]
-                if first == count:
-                    y, w, a = float(ys[-1]), float(ws[-1]), float(accs[-1])
-                    k += count
-                    continue
-                y_start = y if first == 0 else float(ys[first - 1])
-                y, w, a = self.event_step(y_start, float(ws[first]), float(accs[first]),
-                                          float(seg[first]))
-            else:
-                zi = np.array([self._decay * a])   # lfilter state holding a at step -1
-                accs = lfilter([self._held_gain], [1.0, -self._decay], seg, zi=zi)[0]
-                bad = accs > 0.0 if mode == HELD_LOWER else accs < 0.0
-                first = int(bad.argmax()) if bad.any() else count
-                y_out[k + 1:k + first + 1] = y
-                if first == count:
-                    a = float(accs[-1])
-                    k += count
-                    continue
-                a_start = a if first == 0 else float(accs[first - 1])
-                y, w, a = self.event_step(y, 0.0, a_start, float(seg[first]))
-            y_out[k + first + 1] = y
-            size = self.chunk
-            k += first + 1
-        return y_out
+        x0 = (y, w, a + self.gravity)
+        states = np.empty((inputs.shape[0], 3))
+        if compiled_kernel() is not None:
+            self._runner.run_compiled(x0, inputs, states)
+        else:
+            self._runner.run(x0, inputs, states)
+        out = np.empty(inputs.shape[0] + 1)
+        out[0] = y
+        out[1:] = states[:, 0]
+        return out

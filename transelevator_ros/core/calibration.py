@@ -37,6 +37,8 @@ from .recording_io import Recording, RecordingError
 
 CLIPPED_SAMPLES = 10
 """Noisy readings equal to their maximum this often are clipped at the ADC's full scale."""
+NEXT_READINGS = 10
+"""Distinct readings below the top whose counts the top's must exceed threefold (a clip)."""
 MIN_OFF_STOP_FRACTION = 0.05
 """An axis with fewer of its readings between its stops is saturated."""
 
@@ -94,10 +96,11 @@ def _plateau(y: np.ndarray, obs: np.ndarray, sigma: float, u: np.ndarray, dt: fl
     A stop holds the output exactly, so (1) three consecutive readings equal to the maximum,
     under a nonzero net input (not an axis at rest), are a stop; (2) noisy readings (noise
     above 1e-4 Vomax) equal to their maximum at least :data:`CLIPPED_SAMPLES` times, three
-    times as often as any other value of their top percent, are an ADC's full scale (a
-    periodic noise-free orbit repeats every value alike); (3) raw noisy readings (some
-    below 0, so nothing clips them) need a run near the maximum, as flat as the noise, while
-    the net input pushes up over 90 % of it, enough to move a free axis by 10 noise std.
+    times as often as any of the :data:`NEXT_READINGS` groups of readings below it (within
+    1e-9 Vomax), are an ADC's full scale (a periodic noise-free orbit repeats every value
+    alike); (3) raw noisy readings (some below 0, so nothing clips them) need a run near the
+    maximum, as flat as the noise, while the net input pushes up over 90 % of it, enough to
+    move a free axis by 10 noise std.
     (1) and (2) set the level to the maximum and the upper rail on; (3) to the run's mean.
     """
     top = float(np.max(y))
@@ -106,9 +109,12 @@ def _plateau(y: np.ndarray, obs: np.ndarray, sigma: float, u: np.ndarray, dt: fl
         if end - first >= 3 and np.any(u[obs[first]:obs[end - 1]] != start.hold):
             return int(obs[first]), top, True
     if sigma > 1e-4 * start.vmax and int(np.sum(at_top)) >= CLIPPED_SAMPLES:
-        values, counts = np.unique(y[y >= np.percentile(y, 99.0)], return_counts=True)
-        others = counts[values != top]
-        if others.size == 0 or counts[values == top][0] >= 3 * others.max():
+        # readings grouped to 1e-9 Vomax (far below an ADC step and the noise), and the
+        # next groups below the top: a periodic orbit, which the machine repeats to the last
+        # bits, repeats them as often as its top
+        counts = np.unique(np.round(y / (1e-9 * start.vmax)), return_counts=True)[1]
+        others = counts[-1 - NEXT_READINGS:-1]
+        if others.size == 0 or counts[-1] >= 3 * others.max():
             return int(obs[int(np.argmax(at_top))]), top, True
     if np.min(y) >= 0.0:
         return None, top, False

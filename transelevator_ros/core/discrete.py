@@ -28,7 +28,8 @@ import numpy as np
 from scipy.linalg import expm
 
 from .axis_parameters import axis_parameters, AxisStops
-from .axis_runs import AxisRunner, compiled_failure, compiled_kernel, run_axes
+from .axis_runs import AxisRunner, run_axes
+from .kernel_loader import compiled_failure, compiled_kernel, kernel_expected, preload
 from .model import (FREE, HELD_LOWER, HELD_UPPER, MAX_INPUT_VOLTAGE, ModelError, N_INPUTS,
                     N_STATES, TranselevatorModel)
 from .params import AXES
@@ -47,11 +48,11 @@ class DiscreteModel:
     Discretisation: between stop events each axis is linear with its input held over a step,
     so ``expm`` of its augmented matrix ``[[A_k, B_k, F_k], [0, 0, 0]]`` times ``dt`` gives
     the exact step map (gravity included), once per (axis, mode).  The axes are independent
-    (A is block diagonal): each is run on its own by
-    :class:`~transelevator_ros.core.axis_runs.AxisRunner`, whose block recursions compute
-    thousands of steps per few matrix products whatever the input does (constant, changing
-    every few steps or every step), restarted after an event by superposition; where events
-    are dense (an axis chattering on a stop) it steps one by one.
+    (A is block diagonal): each is run on its own by the one machine,
+    :func:`~transelevator_ros.core.stop_events.run_axis` compiled by numba where it is
+    installed, else by the numpy path of
+    :class:`~transelevator_ros.core.axis_runs.AxisRunner` (block recursions between events,
+    the same event functions interpreted at them; docs/model.md).
 
     End stops (0 <= q <= qmax, inelastic): an axis whose position is at a bound is held there
     with zero velocity while its net force ``km*i - m*g_axis`` points outward (or is zero); its
@@ -94,12 +95,14 @@ class DiscreteModel:
             raise ModelError(f'chunk must be >= 1, got {chunk!r}')
         if compiled not in (None, True, False):
             raise ModelError(f'compiled must be None, True or False, got {compiled!r}')
-        if compiled is not False and compiled_kernel() is None:
+        if compiled and compiled_kernel() is None:
+            raise ModelError(f'compiled=True needs the compiled kernel: '
+                             f'{compiled_failure()} (pip install numba, or compiled=None)')
+        if compiled is None:
+            compiled = kernel_expected()
             if compiled:
-                raise ModelError(f'compiled=True needs the compiled kernel: '
-                                 f'{compiled_failure()} (pip install numba, or compiled=None)')
-            compiled = False
-        self.compiled = compiled is not False
+                preload()   # in the background: the first run waits for it
+        self.compiled = compiled
         """Whether runs take the compiled kernel (else the numpy path)."""
         self.model = model
         self.dt = float(dt)
@@ -156,6 +159,8 @@ class DiscreteModel:
 
     def _run(self, x: np.ndarray, inputs: np.ndarray, out: np.ndarray) -> None:
         """Run every axis from ``x`` into ``out``; continue the run that ended at ``x``."""
+        if self.compiled and compiled_kernel() is None:   # numba failed to load: said once
+            self.compiled = False
         if not self.compiled:
             run_axes(self._runners, x, inputs, out, False)
             return

@@ -53,6 +53,7 @@ from .sim_parameters import (Built, current_values, declare_all, help_text,
                              integers_as_doubles, StartupError, validate)
 from .sim_visuals import SimVisuals
 from .spinning import EXECUTORS, run
+from ..core.kernel_loader import on_kernel_note
 from ..core.pacing import Pacer, PublishGrid
 from ..core.params import AXES, flat_parameter_names, ParameterError, TranselevatorParams
 from ..core.sensor import PotSensor
@@ -473,6 +474,8 @@ def main(args=None) -> int:
     def build(files: Sequence[str]):
         node = TranselevatorSimulator()
         node.get_logger().info(node.describe(files))
+        # once loaded: whether the model kernel compiled (once after an install) or is uncached
+        on_kernel_note(node.get_logger().warning)
         return [node], None, None
     return run('sim_node', SIM_NODE_NAME, usage, args, build)
 
