@@ -54,6 +54,7 @@ from .sim_parameters import (Built, current_values, declare_all, help_text,
                              integers_as_doubles, StartupError, validate)
 from .sim_visuals import SimVisuals
 from .spinning import EXECUTORS, run
+from ..core.kernel_loader import on_kernel_note
 from ..core.pacing import Pacer, PublishGrid
 from ..core.params import AXES, flat_parameter_names, ParameterError, TranselevatorParams
 from ..core.sensor import PotSensor
@@ -473,6 +474,8 @@ def main(args=None) -> int:
     """Run sim_node until SIGINT/SIGTERM (status 0); status 1 if it cannot start, 2 bad usage."""
     def build(files: Sequence[str]):
         node = TranselevatorSimulator()
+        # once loaded: whether the model kernel compiled (once after an install) or is uncached
+        on_kernel_note(node.get_logger().warning)
         # the start line after run's checks, naming only the files that applied
         return [node], lambda: node.get_logger().info(
             node.describe(applying_files([node], files, warn=False))), None
