@@ -40,6 +40,7 @@ def isolate() -> int:
     ``flock`` per ID, held while this process lives), so a benchmark never shares a domain with
     a test run or another benchmark.
     """
+    os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')  # before numpy (the profile lookup)
     from transelevator_ros.testing.domains import allocate_domain_id, isolation_overrides
     domain = allocate_domain_id()
     for name, value in isolation_overrides(domain).items():

@@ -58,6 +58,8 @@
     - y_fork
     diagnostics_rate: 1.0
     max_lag: 1.0
+    max_lookahead: 3600.0
+    stall_warning: 10.0
     publish_robot_description: true
     publish_markers: true
     markers_rate: 10.0

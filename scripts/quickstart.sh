@@ -40,9 +40,15 @@ case "$mode" in
   setup) setup ;;
   sim)
     setup
-    # discovery on this machine only unless the caller chose otherwise (SUBNET: the network)
-    export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
-    echo "quickstart: ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE" >&2
+    # this machine only unless the caller chose otherwise (SUBNET: the network; docs/install.md):
+    # the package's Fast DDS profile puts every socket on 127.0.0.1, which Jazzy's LOCALHOST
+    # range does not (it adds a UDP transport on every interface)
+    if [ -z "${ROS_AUTOMATIC_DISCOVERY_RANGE:-}" ]; then
+      export ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT
+      export FASTRTPS_DEFAULT_PROFILES_FILE="$here/config/fastdds_localhost.xml"
+    fi
+    echo "quickstart: ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE" \
+      "FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-}" >&2
     exec "$venv/bin/sim_node" "$@" ;;
   test)
     setup

@@ -22,10 +22,14 @@ at a reset (a sample at the reset step, index 0) and when the publish rate chang
 The pacer maps wall time to the step due: ``anchor_step + floor((wall - anchor_wall) *
 real_time_factor * physics_rate)``, computed from the clock on every tick rather than by
 counting ticks, so late ticks are caught up and simulated time cannot drift.
+
+The command wait (:class:`CommandWait`) tells how long a lockstep simulator has waited at its
+horizon for a command, so that a driver that vanished is reported instead of looking like
+one that is thinking.
 """
 
 import math
-from typing import List
+from typing import List, Optional
 
 STEP_TOLERANCE = 1e-6
 """Fraction of a physics step by which a tick may come early and still count the step due."""
@@ -118,3 +122,42 @@ class Pacer:
         """Step due at monotonic time ``wall``."""
         elapsed = (wall - self.anchor_wall) * self.steps_per_wall_second
         return self.anchor_step + math.floor(elapsed + STEP_TOLERANCE)
+
+
+class CommandWait:
+    """
+    Lockstep: since when the simulator has waited at its horizon for a command.
+
+    :param limit: wall seconds of waiting after which the wait is a stall (reported)
+    """
+
+    def __init__(self, limit: float):
+        self.limit = float(limit)
+        self.since_wall: Optional[float] = None
+        self.since_step: Optional[int] = None
+        self.reported = False
+
+    def waiting(self, step: int, wall: float) -> None:
+        """Note that the horizon is reached at ``step`` (the first call of a wait counts)."""
+        if self.since_wall is None:
+            self.since_wall, self.since_step = float(wall), int(step)
+
+    def moved(self) -> None:
+        """End the wait: a command moved the horizon (or the simulator paused)."""
+        self.since_wall = self.since_step = None
+        self.reported = False
+
+    def waited(self, wall: float) -> float:
+        """Return the wall seconds the current wait has lasted (0 when not waiting)."""
+        return 0.0 if self.since_wall is None else max(0.0, wall - self.since_wall)
+
+    def stalled(self, wall: float) -> bool:
+        """Whether the current wait has lasted at least :attr:`limit`."""
+        return self.since_wall is not None and self.waited(wall) >= self.limit
+
+    def report_due(self, wall: float) -> bool:
+        """Return whether a stall is to be reported now: once per stall (to log it once)."""
+        if self.stalled(wall) and not self.reported:
+            self.reported = True
+            return True
+        return False

@@ -85,6 +85,12 @@ SIM_SETTINGS: Dict[str, Setting] = {
     'max_lag': Setting(1.0, 's', 'paced modes: longest backlog of simulated time that is caught '
                        'up; beyond it the excess is dropped (a slip, counted in /diagnostics)',
                        0.001, 3600.0),
+    'max_lookahead': Setting(3600.0, 's', 'latest stamp of a voltage_cmd_stamped accepted, in '
+                             'simulated s after the current time; a later one is refused '
+                             '(counted in /diagnostics; 0 = no bound)', 0.0, 1.0e9),
+    'stall_warning': Setting(10.0, 's', 'lockstep: wall seconds waiting at the horizon for a '
+                             'command before /diagnostics says WARN (logged once per wait)',
+                             0.1, 86400.0),
     'publish_robot_description': Setting(True, '', 'publish the URDF on robot_description '
                                          '(std_msgs/String, transient local); off when a '
                                          'robot_state_publisher publishes it'),

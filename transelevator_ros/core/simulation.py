@@ -25,6 +25,9 @@ axis).  A command for a step already simulated applies at the current step and i
 late.  Each value goes through the actuator checks first: a non-finite value is ignored (the
 last valid command stays), and ``|U| > voltage_limit`` is clamped to the limit.
 
+Look-ahead.  With :meth:`Simulation.set_lookahead`, a stamped command for a step more than the
+look-ahead after the current one is refused (counted in :attr:`Simulation.beyond_lookahead`).
+
 Watchdog.  With ``command_timeout > 0``, an axis that received no command for that long (in
 simulated time, from the step its last command took effect) falls to 0 V.  Each cut-off is
 recorded (:meth:`Simulation.drain_timeouts`) so a node can log which axis timed out.
@@ -65,7 +68,9 @@ class CommandOutcome(NamedTuple):
     clamped: Tuple[bool, bool, bool]
     """Per axis: the value exceeded the voltage limit and was clamped."""
     refused: bool = False
-    """The queue was full: nothing was queued."""
+    """Nothing was queued: the queue was full, or the stamp was beyond the look-ahead."""
+    beyond: bool = False
+    """A stamped command for a step beyond the look-ahead (refused, counted)."""
 
 
 class Timeout(NamedTuple):
@@ -124,6 +129,8 @@ class Simulation:
         self.cut_voltage = [0.0, 0.0, 0.0]
         self.late_commands = 0
         self.refused_commands = 0
+        self.lookahead_steps = 0
+        self.beyond_lookahead = 0
         self._queue: list = []  # heap of (step, arrival, values)
         self._arrivals = 0
         self._latest_immediate = 0
@@ -147,6 +154,19 @@ class Simulation:
         if not math.isfinite(timeout) or timeout < 0.0:
             raise SimulationError(f'command_timeout must be finite and >= 0 s, got {timeout!r}')
         self.timeout_steps = max(1, round(timeout * self.physics_rate)) if timeout > 0 else 0
+
+    def set_lookahead(self, seconds: float) -> None:
+        """
+        Set how far ahead of the current step a stamped command may be (s; 0: no bound).
+
+        A stamped command for a later step is refused and counted (:attr:`beyond_lookahead`):
+        a stamp from another clock (the wall clock, 2038) cannot queue a command that would
+        act in hours, nor move a lockstep horizon there.
+        """
+        seconds = float(seconds)
+        if not math.isfinite(seconds) or seconds < 0.0:
+            raise SimulationError(f'max_lookahead must be finite and >= 0 s, got {seconds!r}')
+        self.lookahead_steps = max(1, round(seconds * self.physics_rate)) if seconds else 0
 
     def set_voltage_limit(self, limits: Sequence[float]) -> None:
         """Set the per-axis |U| limit (V) for commands received from now on."""
@@ -207,6 +227,9 @@ class Simulation:
             self._latest_immediate = max(step, self.step)
         step = max(step, self.step)
         outcome = CommandOutcome(step, late and not immediate, tuple(ignored), tuple(clamped))
+        if self.lookahead_steps and step > self.step + self.lookahead_steps:
+            self.beyond_lookahead += 1
+            return outcome._replace(refused=True, beyond=True)
         if all(v is None for v in values):
             return outcome
         if len(self._queue) >= MAX_PENDING:

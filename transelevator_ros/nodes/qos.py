@@ -16,21 +16,24 @@
 QoS profiles of the transelevator topics, in one place (node side: imports rclpy).
 
 - Outputs (``*/pot_voltage``, ``pot_voltages``, ``joint_states``) are sensor data, but offered
-  RELIABLE with a deep history: a RELIABLE offer matches both a BEST_EFFORT subscriber (a
-  controller using ``qos_profile_sensor_data``, which then gets the newest samples and never
-  stalls the simulator) and a RELIABLE one (the validator, which loses nothing).  The depth
-  is the writer's repair window: a sample the reader's middleware did not get at once (its
-  process starved of CPU for a moment) is re-sent from this history, so it must hold what
-  the fastest fast mode publishes while a reader catches up: 100,000 samples, about 3 s at
-  the measured top speed.  A history holds only samples not yet acknowledged, so the depth
-  costs memory only while a reader lags (measured: no growth of the resident memory).
+  RELIABLE: a RELIABLE offer matches both a BEST_EFFORT subscriber (a controller using
+  ``qos_profile_sensor_data``, which then gets the newest samples and never stalls the
+  simulator) and a RELIABLE one (the validator, which loses nothing).  The depth
+  (:data:`OUTPUT_DEPTH`) is the writer's repair window, and the simulator never has more than
+  :data:`ACK_WINDOW` samples per topic unacknowledged: past it, it waits until every reliable
+  reader acknowledged (``wait_for_all_acked``), so the window never overflows (lossless) and
+  the history stays small (bounded memory; :class:`~.sim_outputs.SampleOutputs`).
 - Commands (``*/voltage_cmd``, ``voltage_cmd``) are KEEP_LAST with a short queue: only the
   newest command matters, and a flood cannot build up memory or latency in the simulator.
   RELIABLE by default; ``command_reliability: best_effort`` makes the subscriptions
   BEST_EFFORT, which matches best-effort publishers too (reliable ones then may lose).
 - Stamped commands (``voltage_cmd_stamped``) are a schedule: every one matters, so they are
   kept with a deep history (a driver sending a whole schedule ahead loses none).
-- ``applied_voltages``, the record of the inputs, is RELIABLE with a deep history.
+- ``applied_voltages``, the record of the inputs, is RELIABLE with a deep history, and
+  TRANSIENT_LOCAL: a reader that asks for it (:func:`late_applied_qos`, the validator's) gets
+  the latest :data:`RECORD_DEPTH` records when it joins, the input applied now among them; a
+  VOLATILE reader matches too and gets the records from its joining on (DDS: a
+  transient-local writer serves volatile readers live only).
 - ``/clock`` follows the usual clock QoS (depth 1; a RELIABLE offer matches rclpy's
   BEST_EFFORT time-source subscription).
 - The validator's recording subscriptions are RELIABLE with a history deep enough for its
@@ -39,7 +42,10 @@ QoS profiles of the transelevator topics, in one place (node side: imports rclpy
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-OUTPUT_DEPTH = 100_000
+ACK_WINDOW = 2000
+"""Samples per output topic published before the simulator waits for acknowledgements."""
+OUTPUT_DEPTH = 3000
+"""Writer history of the outputs: the window and the samples of a catch-up beyond it."""
 COMMAND_DEPTH = 10
 SCHEDULE_DEPTH = 10000
 RECORD_DEPTH = 1000
@@ -70,10 +76,22 @@ def schedule_qos(reliability: str = 'reliable') -> QoSProfile:
 
 
 def applied_qos() -> QoSProfile:
-    """Return the QoS of ``applied_voltages``: reliable, deep history."""
+    """Return the QoS of an ``applied_voltages`` reader that wants records from now on."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+
+
+def applied_offer_qos() -> QoSProfile:
+    """Return the QoS the simulator offers on ``applied_voltages``: transient local, deep."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def late_applied_qos() -> QoSProfile:
+    """Return the QoS of an ``applied_voltages`` reader that also wants the latest records."""
+    return applied_offer_qos()
 
 
 def clock_qos() -> QoSProfile:
@@ -87,11 +105,11 @@ def lossless_qos() -> QoSProfile:
     """
     Return the QoS of a subscriber that must lose no sample: reliable, KEEP_ALL.
 
-    Its middleware keeps every sample received until the callback takes it (memory grows
-    while the callback lags); nothing waits for it, in any mode.  Fast mode loses nothing for
-    it while its middleware stays within the writer's repair window (:data:`OUTPUT_DEPTH`
-    samples, measured: 0 lost on a loaded machine); lockstep with a windowed driver bounds
-    the lag on any load (docs/sim_node.md).
+    Its middleware keeps every sample received until the callback takes it.  Fast mode loses
+    nothing for
+    it: the simulator waits for its acknowledgements beyond :data:`ACK_WINDOW` samples, and
+    Fast DDS bounds its history (KEEP_ALL keeps at most 5,000 samples; beyond, it does not
+    acknowledge, so the simulator waits for its callback: docs/sim_node.md).
     """
     return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)

@@ -46,6 +46,10 @@ class CommandCounters:
     invalid: List[int] = field(default_factory=lambda: [0, 0, 0])
     last_clamped: List[bool] = field(default_factory=lambda: [False, False, False])
     last_invalid: List[bool] = field(default_factory=lambda: [False, False, False])
+    oversized: int = 0
+    """Messages on voltage_cmd or voltage_cmd_stamped too large to be a command (not read)."""
+    wrong_length: int = 0
+    """voltage_cmd messages without exactly 3 values."""
 
     def clear_flags(self) -> None:
         """Forget the state of the last command (at a reset)."""
@@ -73,6 +77,15 @@ class CommandCounters:
         if outcome.refused:
             logger.warning('command queue full: command refused',
                            throttle_duration_sec=WARN_THROTTLE)
+
+
+def report_timeouts(logger, timeouts, physics_rate: float) -> None:
+    """Log (throttled) the watchdog cut-offs of non-zero commands among ``timeouts``."""
+    cut = [t for t in timeouts if t.voltage != 0.0]
+    if cut:
+        logger.warning('no command for command_timeout: ' + ', '.join(
+            f'{AXES[t.axis]} axis {t.voltage:g} V cut to 0 V at simulated time '
+            f'{t.step / physics_rate:.3f} s' for t in cut), throttle_duration_sec=WARN_THROTTLE)
 
 
 def _status(name: str, hardware_id: str, level, message: str,
@@ -115,8 +128,29 @@ def axis_status(name: str, k: int, core: Simulation, counters: CommandCounters
     return _status(f'{name}: axis {AXES[k]}', name, level, message, values)
 
 
+def simulation_values(sim, wall: float) -> Dict[str, str]:
+    """Return the key/values of a simulator's simulation status (its timing and counters)."""
+    rate = sim.core.physics_rate
+    return {
+        'simulated time [s]': f'{sim.core.time:.6f}',
+        'wall time since start [s]': f'{wall - sim._start_wall:.3f}',
+        'paused': str(sim._paused).lower(),
+        'lockstep': str(sim._lockstep).lower(),
+        'lockstep horizon [s]': f'{sim._horizon / rate:.6f}',
+        'real_time_factor': f'{sim._factor:g}',
+        'samples published': str(sim.outputs.samples),
+        'slips (backlog dropped)': str(sim._slips),
+        'simulated time dropped [s]': f'{sim._slipped_steps / rate:.6f}',
+        'late ticks (caught up)': str(sim._late_ticks),
+        'backlog [s]': f'{(sim._due_step() - sim.core.step) / rate:.6f}',
+        'waits for readers (window full)': str(sim.outputs.waits),
+        'waiting for commands for [s]': f'{sim.core_wait.waited(wall):.3f}',
+    }
+
+
 def diagnostics(name: str, stamp, core: Simulation, counters: CommandCounters,
-                simulation: Dict[str, str], problems: List[str], state: str) -> DiagnosticArray:
+                simulation: Dict[str, str], problems: List[str], state: str,
+                errors: Sequence[str] = ()) -> DiagnosticArray:
     """
     Return the DiagnosticArray of one crane.
 
@@ -125,18 +159,24 @@ def diagnostics(name: str, stamp, core: Simulation, counters: CommandCounters,
     :param simulation: key/values of the simulation status
     :param problems: reasons for a WARN of the simulation status
     :param state: its message when there is no problem ('running', 'paused', ...)
+    :param errors: reasons for an ERROR of the simulation status (another simulator)
     """
     message = DiagnosticArray()
     message.header.stamp = stamp
     message.status = [axis_status(name, k, core, counters) for k in range(3)]
     any_warn = any(s.level != DiagnosticStatus.OK for s in message.status)
-    level = DiagnosticStatus.WARN if (problems or any_warn) else DiagnosticStatus.OK
+    level = (DiagnosticStatus.ERROR if errors else
+             DiagnosticStatus.WARN if (problems or any_warn) else DiagnosticStatus.OK)
     values = dict(simulation)
     values.update({
         'late stamped commands': str(core.late_commands),
         'refused commands (queue full)': str(core.refused_commands),
+        'refused commands (beyond look-ahead)': str(core.beyond_lookahead),
+        'ignored commands (oversized)': str(counters.oversized),
+        'ignored commands (not 3 values)': str(counters.wrong_length),
         'queued commands': str(core.pending_count()),
     })
+    reasons = list(errors) + list(problems)
     message.status.append(_status(f'{name}: simulation', name, level,
-                                  '; '.join(problems) if problems else state, values))
+                                  '; '.join(reasons) if reasons else state, values))
     return message

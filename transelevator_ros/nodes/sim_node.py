@@ -47,13 +47,16 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from .qos import command_qos, schedule_qos
-from .sim_diagnostics import CommandCounters, diagnostics
+from .sim_diagnostics import (CommandCounters, diagnostics, report_timeouts,
+                              simulation_values)
+from .sim_guards import (health, refuse_a_twin, sized_callback,
+                         warn_beyond_lookahead)
 from .sim_outputs import SampleOutputs, vector_values
 from .sim_parameters import (Built, current_values, declare_all, help_text,
                              integers_as_doubles, StartupError, validate)
 from .sim_visuals import SimVisuals
 from .spinning import EXECUTORS, run
-from ..core.pacing import Pacer, PublishGrid
+from ..core.pacing import CommandWait, Pacer, PublishGrid
 from ..core.params import AXES, flat_parameter_names, ParameterError, TranselevatorParams
 from ..core.sensor import PotSensor
 from ..core.settings import SIM_NODE_NAME
@@ -88,6 +91,7 @@ class TranselevatorSimulator(Node):
 
     def __init__(self, **kwargs):
         kwargs.setdefault('automatically_declare_parameters_from_overrides', True)
+        self._created = time.monotonic()
         super().__init__(SIM_NODE_NAME, **kwargs)
         try:
             self._start()
@@ -111,6 +115,9 @@ class TranselevatorSimulator(Node):
         self._max_lag_steps = max(1, round(values['max_lag'] * self._physics_rate))
         self.core = Simulation(built.model, self._physics_rate, built.position,
                                float(values['command_timeout']), built.limits)
+        self.core.set_lookahead(float(values['max_lookahead']))
+        self.core_wait = CommandWait(float(values['stall_warning']))
+        self.twins_reported = ''
         self.sensor = PotSensor(built.model, float(values['sensor_noise_std']),
                                 int(values['adc_bits']), int(values['seed']))
         self.grid = PublishGrid(self._physics_rate, float(values['publish_rate']))
@@ -120,6 +127,7 @@ class TranselevatorSimulator(Node):
         self._horizon = 0
         self._start_wall = time.monotonic()
         self._km = np.array([ax.torque_constant for ax in built.model.params.axes])
+        refuse_a_twin(self, self._created)
         self.outputs = SampleOutputs(self, self._physics_rate, built.names,
                                      bool(values['publish_clock']) and self.OWNS_CLOCK,
                                      bool(values['publish_axis_topics']))
@@ -129,11 +137,13 @@ class TranselevatorSimulator(Node):
                 lambda msg, k=k: self._on_axis_command(k, msg)), command_qos(reliability))
             for k, axis in enumerate(AXES)]
         self._subscriptions_.append(self.create_subscription(
-            Float64MultiArray, 'voltage_cmd', self._locked(self._on_command),
-            command_qos(reliability)))
+            Float64MultiArray, 'voltage_cmd', self._locked(sized_callback(
+                self, Float64MultiArray, 'voltage_cmd', self._on_command)),
+            command_qos(reliability), raw=True))
         self._subscriptions_.append(self.create_subscription(
-            Vector3Stamped, 'voltage_cmd_stamped', self._locked(self._on_stamped_command),
-            schedule_qos(reliability)))
+            Vector3Stamped, 'voltage_cmd_stamped', self._locked(sized_callback(
+                self, Vector3Stamped, 'voltage_cmd_stamped', self._on_stamped_command)),
+            schedule_qos(reliability), raw=True))
         self._reset_service = self.create_service(Trigger, 'reset',
                                                   self._locked(self._on_reset))
         self._pause_service = self.create_service(SetBool, 'pause',
@@ -143,6 +153,8 @@ class TranselevatorSimulator(Node):
         self._tick_timer = None
         self.visuals = SimVisuals(self, self.outputs.stamp)
         self._publish_until(0)
+        if self._lockstep:
+            self.core_wait.waiting(0, time.monotonic())
         self._restart_schedule()
         self._start_diagnostics(float(values['diagnostics_rate']))
         self.add_pre_set_parameters_callback(integers_as_doubles(self))
@@ -242,6 +254,8 @@ class TranselevatorSimulator(Node):
         self.sensor.set_noise_std(float(values['sensor_noise_std']))
         self.sensor.set_adc_bits(int(values['adc_bits']))
         self._max_lag_steps = max(1, round(values['max_lag'] * self._physics_rate))
+        self.core.set_lookahead(float(values['max_lookahead']))
+        self.core_wait.limit = float(values['stall_warning'])
         if 'command_timeout' in names:
             self.core.set_command_timeout(float(values['command_timeout']))
         if names & {'publish_rate', 'real_time_factor'}:
@@ -300,6 +314,10 @@ class TranselevatorSimulator(Node):
         now = time.monotonic()
         target = self.pacer.due_step(now)
         backlog = target - self.core.step
+        if target >= self.grid.next_step and not self.outputs.room():
+            if backlog > 0:  # waiting for the readers: simulated time stands still
+                self._slip_to(self.core.step, backlog)
+            return self.pacer.anchor(self.core.step, now)
         if backlog > self._max_lag_steps:
             reached = self.core.step + self._max_lag_steps
             self._slip_to(reached, backlog - self._max_lag_steps)
@@ -330,22 +348,33 @@ class TranselevatorSimulator(Node):
             return
         deadline = time.monotonic() + TICK_BUDGET
         while time.monotonic() < deadline and self.context.ok():
-            self._publish_until(self.grid.next_step + 1_000_000, BATCH)
+            room = self.outputs.room()
+            if not room:
+                return
+            self._publish_until(self.grid.next_step + 1_000_000, min(BATCH, room))
 
     def _lockstep_tick(self) -> None:
         """Run and publish up to the horizon, then stop the timer until a command moves it."""
         deadline = time.monotonic() + TICK_BUDGET
         while (not self._paused and self.core.step < self._horizon
                and time.monotonic() < deadline and self.context.ok()):
-            if not self._publish_until(self._horizon, BATCH):
+            room = self.outputs.room() if self.grid.next_step <= self._horizon else -1
+            if room > 0:
+                self._publish_until(self._horizon, min(BATCH, room))
+            elif not room:
+                return  # the readers have not acknowledged the window: ask again later
+            else:
                 self.core.advance_to(self._horizon)
                 self.outputs.publish_applied(self.core.drain_applied())
         if self._paused or self.core.step >= self._horizon:
+            if not self._paused:
+                self.core_wait.waiting(self.core.step, time.monotonic())
             self._rest()
 
     def _extend_horizon(self, step: int) -> None:
         if step > self._horizon:
             self._horizon = step
+            self.core_wait.moved()
             self._lockstep_tick()
             if self.core.step < self._horizon and not self._paused:
                 self._wake()
@@ -369,9 +398,10 @@ class TranselevatorSimulator(Node):
     def _on_command(self, message: Float64MultiArray) -> None:
         given = list(message.data)
         if len(given) != 3:
+            self.counters.wrong_length += 1
             self.get_logger().warning(f'voltage_cmd: ignored a command of {len(given)} values '
-                                      '(expected [U1, U2, U3])',
-                                      throttle_duration_sec=WARN_THROTTLE)
+                                      f'(expected [U1, U2, U3]; {self.counters.wrong_length} '
+                                      'ignored)', throttle_duration_sec=WARN_THROTTLE)
             return
         self._account(self.core.command(given, self._immediate_step()), given)
         if self._lockstep:
@@ -382,18 +412,14 @@ class TranselevatorSimulator(Node):
         seconds = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
         outcome = self.core.command(given, step_of_time(seconds, self._physics_rate),
                                     immediate=False)
+        if outcome.beyond:
+            return warn_beyond_lookahead(self, seconds)
         self._account(outcome, given)
         if self._lockstep and not outcome.refused:
             self._extend_horizon(outcome.step)
 
     def _report_timeouts(self) -> None:
-        cut = [t for t in self.core.drain_timeouts() if t.voltage != 0.0]
-        if cut:
-            self.get_logger().warning(
-                'no command for command_timeout: ' + ', '.join(
-                    f'{AXES[t.axis]} axis {t.voltage:g} V cut to 0 V at simulated time '
-                    f'{t.step / self._physics_rate:.3f} s' for t in cut),
-                throttle_duration_sec=WARN_THROTTLE)
+        report_timeouts(self.get_logger(), self.core.drain_timeouts(), self._physics_rate)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
         del request
@@ -404,7 +430,10 @@ class TranselevatorSimulator(Node):
         self.grid.restart(self.core.step)
         self._publish_until(self.core.step)
         self._horizon = self.core.step
-        if not self._lockstep:
+        self.core_wait.moved()
+        if self._lockstep:
+            self.core_wait.waiting(self.core.step, time.monotonic())
+        else:
             self._restart_schedule()
         response.success = True
         response.message = (f'reset to rest at {self._initial_position} m, commands zeroed, '
@@ -416,6 +445,7 @@ class TranselevatorSimulator(Node):
         if request.data and not self._paused:
             self._catch_up_now()
             self._paused = True
+            self.core_wait.moved()
             response.message = f'paused at simulated time {self.core.time:.6f} s'
         elif not request.data and self._paused:
             self._paused = False
@@ -434,28 +464,14 @@ class TranselevatorSimulator(Node):
         if not self.context.ok():
             return
         wall = time.monotonic()
-        behind = (self._due_step() - self.core.step) / self._physics_rate
-        problems = []
+        problems, errors = health(self, wall)
         if self._slips:
             problems.append(f'fell behind {self._slips} times '
                             f'({self._slipped_steps / self._physics_rate:.3f} s dropped)')
         state = 'paused' if self._paused else 'lockstep' if self._lockstep else 'running'
-        simulation = {
-            'simulated time [s]': f'{self.core.time:.6f}',
-            'wall time since start [s]': f'{wall - self._start_wall:.3f}',
-            'paused': str(self._paused).lower(),
-            'lockstep': str(self._lockstep).lower(),
-            'lockstep horizon [s]': f'{self._horizon / self._physics_rate:.6f}',
-            'real_time_factor': f'{self._factor:g}',
-            'samples published': str(self.outputs.samples),
-            'slips (backlog dropped)': str(self._slips),
-            'simulated time dropped [s]': f'{self._slipped_steps / self._physics_rate:.6f}',
-            'late ticks (caught up)': str(self._late_ticks),
-            'backlog [s]': f'{behind:.6f}',
-        }
         self._diagnostics_publisher.publish(diagnostics(
             self.get_fully_qualified_name(), self.outputs.stamp(self.core.step), self.core,
-            self.counters, simulation, problems, state))
+            self.counters, simulation_values(self, wall), problems, state, errors))
 
 
 def usage() -> str:

@@ -26,24 +26,37 @@ simulated time of the sample, ``step / physics_rate``.  ``applied_voltages``
 (Vector3Stamped, same axis mapping: x = U1, y = U3, z = U2) is published at every change of
 the applied input.  The samples go out as bytes serialized in batches (:mod:`.sim_wire`):
 the same messages, about four times cheaper to publish.
+
+Flow control (:meth:`SampleOutputs.room`): the stamped outputs have at most
+:data:`~.qos.ACK_WINDOW` samples per topic not known to be acknowledged; past it the
+simulator publishes nothing more (and computes nothing more) until ``wait_for_all_acked``
+says every reliable reader has them all, polled every :data:`ACK_POLL` s.  A reader's
+middleware that is full does not acknowledge, so a slow lossless reader slows the simulator
+to its pace instead of the writer's history growing; one that stops entirely (SIGSTOP) stops
+the simulator until DDS drops it (its lease; the wait is on /diagnostics).
 """
 
 import array
-from typing import Callable, Sequence, Tuple
+import time
+from typing import Callable, Optional, Sequence, Tuple
 
 from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import Vector3Stamped
 import numpy as np
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from .qos import applied_qos, clock_qos, output_qos
+from .qos import ACK_WINDOW, applied_offer_qos, clock_qos, output_qos
 from .sim_wire import CdrBatch, WireError
 from ..core.params import AXES
 
 NS_PER_S = 1_000_000_000
+ACK_POLL = 0.002
+"""s between two asks whether every reader acknowledged, while the window is full."""
+NOW = Duration(nanoseconds=0)
 
 
 def time_msg(nanoseconds: int) -> TimeMsg:
@@ -103,15 +116,22 @@ class SampleOutputs:
         self._pots_publisher = node.create_publisher(Vector3Stamped, 'pot_voltages', qos)
         self._joint_publisher = node.create_publisher(JointState, 'joint_states', qos)
         self._applied_publisher = node.create_publisher(Vector3Stamped, 'applied_voltages',
-                                                        applied_qos())
+                                                        applied_offer_qos())
         self._clock_publisher = (node.create_publisher(ClockMsg, '/clock', clock_qos())
                                  if publish_clock else None)
+        self.clock_published = self._clock_publisher is not None
         self._pot_messages = [Float64() for _ in self._pot_publishers]
         self._pots = Vector3Stamped()
         self._joint = JointState()
         self._joint.name = list(joint_names)
         self._clock = ClockMsg()
         self.samples = 0
+        self._unconfirmed = 0
+        self._next_poll = 0.0
+        self.waiting_since: Optional[float] = None
+        """Monotonic time since which the window is full and not acknowledged (or None)."""
+        self.waits = 0
+        """How many times the simulator waited for its readers' acknowledgements."""
         try:
             self._wire = (CdrBatch(Float64(), [_float64_run], [1], ''),
                           CdrBatch(Vector3Stamped(), [_vector_run], [3]))
@@ -135,6 +155,33 @@ class SampleOutputs:
         """Return the simulated time of ``step`` as a message."""
         return time_msg(round(step * self._ns_per_step))
 
+    def room(self) -> int:
+        """
+        Return how many samples may be published now without overrunning the window.
+
+        0 while :data:`~.qos.ACK_WINDOW` samples per topic are not known to be acknowledged
+        by every reliable reader.  From a quarter of the window on, whether they are is asked
+        at most every :data:`ACK_POLL` s, so that a steady publisher (paced mode) finds a
+        moment where all is acknowledged and never has to wait.
+        """
+        if self._unconfirmed < ACK_WINDOW // 4:
+            return ACK_WINDOW - self._unconfirmed
+        now = time.monotonic()  # from a quarter of the window on: ask (paced mode resets here)
+        if now < self._next_poll:
+            return max(0, ACK_WINDOW - self._unconfirmed)
+        self._next_poll = now + ACK_POLL
+        publishers = self._pot_publishers + [self._pots_publisher, self._joint_publisher]
+        if all(publisher.wait_for_all_acked(NOW) for publisher in publishers):
+            self._unconfirmed = 0
+            self.waiting_since = None
+            return ACK_WINDOW
+        if self._unconfirmed < ACK_WINDOW:
+            return ACK_WINDOW - self._unconfirmed
+        if self.waiting_since is None:
+            self.waiting_since = now
+            self.waits += 1
+        return 0
+
     def publish(self, steps: Sequence[int], states: np.ndarray, volts: np.ndarray,
                 forces: np.ndarray) -> None:
         """Publish the samples of ``steps``: states (n, 9), pot volts (n, 3), forces (n, 3)."""
@@ -148,6 +195,7 @@ class SampleOutputs:
         else:
             self._publish_serialized(steps, states, volts, forces)
         self.samples += len(steps)
+        self._unconfirmed += len(steps)
 
     def _publish_serialized(self, steps, states, volts, forces) -> None:
         ns = [round(step * self._ns_per_step) for step in steps]

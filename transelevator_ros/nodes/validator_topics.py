@@ -30,7 +30,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
-from .qos import record_qos, schedule_qos
+from .qos import late_applied_qos, record_qos, schedule_qos
 from ..core.metrics import NS_PER_S
 from ..core.recording import Recording
 
@@ -59,7 +59,7 @@ class TopicsMixin:
         self.output_subscriptions = {
             self.topics['pots']: subscribe(Vector3Stamped, 'pots', self._on_vector('pots')),
             self.topics['joints']: subscribe(JointState, 'joints', self._on_joints)}
-        subscribe(Vector3Stamped, 'applied', self._on_vector('applied'))
+        subscribe(Vector3Stamped, 'applied', self._on_vector('applied'), late_applied_qos())
         for k, topic in enumerate(self.topics['commands']):
             subscribe(Float64, topic, self._on_float(self.rec.counters['commands'][k],
                                                      'command', k))
@@ -80,9 +80,9 @@ class TopicsMixin:
             self.parameters_client = self.create_client(
                 GetParameters, f'{cfg["simulator_node"]}/get_parameters')
 
-    def _subscribe(self, kind, key: str, callback):
+    def _subscribe(self, kind, key: str, callback, qos=None):
         topic = self.topics.get(key, key)
-        return self.create_subscription(kind, topic, callback, record_qos(), raw=True)
+        return self.create_subscription(kind, topic, callback, qos or record_qos(), raw=True)
 
     def _open_bag(self) -> None:
         if not self.cfg['write_bag']:

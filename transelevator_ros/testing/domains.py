@@ -34,10 +34,30 @@ FIRST_DOMAIN = 1
 LAST_DOMAIN = 101
 LOCK_DIR = Path(tempfile.gettempdir()) / 'transelevator_ros_domains'
 
-ISOLATION = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
-"""Environment of an isolated participant (besides ROS_DOMAIN_ID): discovery on loopback."""
+LOOPBACK_PROFILE = 'config/fastdds_localhost.xml'
+"""The package's Fast DDS profile that puts every socket on 127.0.0.1 (docs/install.md)."""
 
-REMOVED = ('ROS_STATIC_PEERS', 'ROS_LOCALHOST_ONLY')
+
+def loopback_variables() -> Dict[str, str]:
+    """
+    Return the environment of "this machine only": discovery and every socket on loopback.
+
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT`` with the package's Fast DDS profile
+    (:data:`LOOPBACK_PROFILE`): Jazzy's rmw_fastrtps, for ``LOCALHOST``, adds a UDP transport
+    on every interface whatever the profile says.  Without the installed profile (a broken
+    install), ``LOCALHOST``: discovery on this machine, sockets not only on loopback.
+    """
+    from ..core.settings import ConfigError, share_file  # here: it imports numpy
+    try:
+        profile = share_file(LOOPBACK_PROFILE)
+    except ConfigError:
+        return {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    return {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SYSTEM_DEFAULT',
+            'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile)}
+
+
+REMOVED = ('ROS_STATIC_PEERS', 'ROS_LOCALHOST_ONLY', 'FASTDDS_DEFAULT_PROFILES_FILE',
+           'RMW_FASTRTPS_USE_QOS_FROM_XML')
 """Variables that would widen discovery (or conflict with the range), removed."""
 
 _held: Dict[int, object] = {}
@@ -101,7 +121,7 @@ def isolated_environment(domain_id: int, base: Optional[Mapping[str, str]] = Non
     env = dict(os.environ if base is None else base)
     for name in REMOVED:
         env.pop(name, None)
-    env.update(ISOLATION)
+    env.update(loopback_variables())
     env['ROS_DOMAIN_ID'] = str(int(domain_id))
     return env
 
@@ -128,6 +148,6 @@ def environment(overrides: Mapping[str, Optional[str]]) -> Iterator[None]:
 def isolation_overrides(domain_id: int) -> Dict[str, Optional[str]]:
     """Return the variable changes of :func:`isolated_environment` (None = removed)."""
     overrides: Dict[str, Optional[str]] = dict.fromkeys(REMOVED)
-    overrides.update(ISOLATION)
+    overrides.update(loopback_variables())
     overrides['ROS_DOMAIN_ID'] = str(int(domain_id))
     return overrides
