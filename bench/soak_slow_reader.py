@@ -122,7 +122,8 @@ def main() -> int:
     if stopped:
         reader.send_signal(signal.SIGCONT)
     stop(sim)
-    warnings = [line for line in sim.stderr.read().splitlines() if 'WARN' in line]
+    warnings = [line for line in sim.stderr.read().splitlines()
+                if 'WARN' in line or 'acknowledged after' in line]
     print(f'sim_node warnings: {len(warnings)}' + ''.join(f'\n  {w}' for w in warnings[-5:]))
     time.sleep(2.0)
     stop(reader)

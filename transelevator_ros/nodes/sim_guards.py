@@ -49,8 +49,9 @@ NAMING_WAIT = 2.0
 UNKNOWN = '_NODE_NAME_UNKNOWN_'
 """The name rclpy gives an endpoint whose node is not known yet."""
 
-ACK_WAIT_REPORTED = 1.0
-"""s of waiting for the readers' acknowledgements after which /diagnostics says WARN."""
+ACK_WAIT_REPORTED = 5.0
+"""s of waiting for the readers' acknowledgements after which /diagnostics says WARN and the
+log says so once (a slow reader's acknowledgements come every 2 s or so: not reported)."""
 
 _DISCOVERY_STARTED: Dict[int, float] = {}
 """Monotonic creation time of the first simulator node of each context (by id)."""
@@ -138,10 +139,19 @@ def refuse_a_twin(node: Node, created: float) -> None:
 def health(node, wall: float) -> Tuple[List[str], List[str]]:
     """Return the (WARN, ERROR) reasons a simulator's peers give, logging each news once."""
     problems, errors = [], []
-    waiting = node.outputs.waiting_since
+    outputs = node.outputs
+    waiting = outputs.waiting_since
     if waiting is not None and wall - waiting >= ACK_WAIT_REPORTED:
         problems.append(f'waiting {wall - waiting:.1f} s for the readers to acknowledge the '
-                        f'output window ({node.outputs.samples} samples published)')
+                        f'output window ({outputs.samples} samples published)')
+        if node.ack_wait_logged != waiting:
+            node.ack_wait_logged = waiting
+            node.get_logger().warning(problems[-1] + ': a reliable reader does not keep up '
+                                      '(or stopped); the simulator waits for it')
+    elif node.ack_wait_logged is not None and waiting is None:
+        node.ack_wait_logged = None
+        node.get_logger().info(f'the readers acknowledged after {outputs.last_wait:.1f} s: '
+                               f'going on ({outputs.samples} samples published)')
     wait = node.core_wait
     at_horizon = node._lockstep and not node._paused and node.core.step >= node._horizon
     if at_horizon and wait.stalled(wall):

@@ -118,6 +118,7 @@ class TranselevatorSimulator(Node):
         self.core.set_lookahead(float(values['max_lookahead']))
         self.core_wait = CommandWait(float(values['stall_warning']))
         self.twins_reported = ''
+        self.ack_wait_logged = None
         self.sensor = PotSensor(built.model, float(values['sensor_noise_std']),
                                 int(values['adc_bits']), int(values['seed']))
         self.grid = PublishGrid(self._physics_rate, float(values['publish_rate']))

@@ -132,6 +132,8 @@ class SampleOutputs:
         """Monotonic time since which the window is full and not acknowledged (or None)."""
         self.waits = 0
         """How many times the simulator waited for its readers' acknowledgements."""
+        self.last_wait = 0.0
+        """s the latest finished wait lasted."""
         try:
             self._wire = (CdrBatch(Float64(), [_float64_run], [1], ''),
                           CdrBatch(Vector3Stamped(), [_vector_run], [3]))
@@ -172,6 +174,8 @@ class SampleOutputs:
         self._next_poll = now + ACK_POLL
         publishers = self._pot_publishers + [self._pots_publisher, self._joint_publisher]
         if all(publisher.wait_for_all_acked(NOW) for publisher in publishers):
+            if self.waiting_since is not None:
+                self.last_wait = now - self.waiting_since
             self._unconfirmed = 0
             self.waiting_since = None
             return ACK_WINDOW
