@@ -7,9 +7,9 @@
   (discovery by unicast to the local participants' ports, up to 32 per domain) and shared
   memory; no other transport, no multicast.  Used with ROS_AUTOMATIC_DISCOVERY_RANGE=
   SYSTEM_DEFAULT (Jazzy's rmw_fastrtps, for LOCALHOST, adds a UDP transport of its own on
-  every interface): FASTRTPS_DEFAULT_PROFILES_FILE=<this file>.  The quick start and the test
-  isolation (transelevator_ros.testing.domains) set both; docs/install.md says how to open DDS
-  to other machines.  Nodes started this way and nodes started with LOCALHOST discover each
+  every interface): FASTRTPS_DEFAULT_PROFILES_FILE=<this file>.  The quick start sets both
+  (transelevator_ros.testing.domains.loopback_variables; the tests use LOCALHOST);
+  docs/install.md says how to open DDS to other machines.  Nodes started this way and nodes started with LOCALHOST discover each
   other.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">

@@ -36,6 +36,7 @@ from std_msgs.msg import Float64MultiArray
 from transelevator_ros.nodes.qos import (ACK_WINDOW, command_qos, late_applied_qos,
                                          schedule_qos)
 from transelevator_ros.testing import isolated_environment, SimProcess
+from transelevator_ros.testing.domains import loopback_variables
 
 LOCKSTEP = {'lockstep': True, 'command_timeout': 0.0}
 
@@ -139,9 +140,16 @@ def test_a_second_simulator_on_a_namespace_is_refused_or_reported_and_a_second_c
     beside.close()
 
 
-def test_the_isolated_simulator_binds_every_socket_to_loopback(transelevator_sim):
+def test_the_quick_starts_simulator_binds_every_socket_to_loopback_and_is_reached(
+        transelevator_sim_factory):
+    # the quick start's environment (SYSTEM_DEFAULT with the package's profile), beside a test
+    # process on LOCALHOST (what every test sets): it is reached, and binds only loopback
+    sim = transelevator_sim_factory({'lockstep': True}, env=loopback_variables())
+    assert sim.process.environment['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SYSTEM_DEFAULT'
+    sim.advance(0.1, [1.0, 0.0, 0.0])   # turns with this LOCALHOST process, both ways
+    assert sim.time >= 0.1 and sim.latest_applied[0] == 1.0
     # what `ss -ulpn` lists for the process, read through psutil (the same /proc tables)
-    addresses = {conn.laddr.ip for conn in psutil.Process(transelevator_sim.process.pid)
+    addresses = {conn.laddr.ip for conn in psutil.Process(sim.process.pid)
                  .net_connections(kind='inet')}
     assert addresses, 'the simulator has sockets'
     assert addresses <= {'127.0.0.1'}, addresses

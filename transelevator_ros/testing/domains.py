@@ -34,6 +34,12 @@ FIRST_DOMAIN = 1
 LAST_DOMAIN = 101
 LOCK_DIR = Path(tempfile.gettempdir()) / 'transelevator_ros_domains'
 
+ISOLATION = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+"""Environment of an isolated participant (besides ROS_DOMAIN_ID): discovery on loopback.
+
+What every test process of the package sets (its DDS traffic goes to this machine only);
+:func:`loopback_variables` is the quick start's stricter form (every socket on 127.0.0.1)."""
+
 LOOPBACK_PROFILE = 'config/fastdds_localhost.xml'
 """The package's Fast DDS profile that puts every socket on 127.0.0.1 (docs/install.md)."""
 
@@ -57,7 +63,7 @@ def loopback_variables() -> Dict[str, str]:
 
 
 REMOVED = ('ROS_STATIC_PEERS', 'ROS_LOCALHOST_ONLY', 'FASTDDS_DEFAULT_PROFILES_FILE',
-           'RMW_FASTRTPS_USE_QOS_FROM_XML')
+           'FASTRTPS_DEFAULT_PROFILES_FILE', 'RMW_FASTRTPS_USE_QOS_FROM_XML')
 """Variables that would widen discovery (or conflict with the range), removed."""
 
 _held: Dict[int, object] = {}
@@ -121,7 +127,7 @@ def isolated_environment(domain_id: int, base: Optional[Mapping[str, str]] = Non
     env = dict(os.environ if base is None else base)
     for name in REMOVED:
         env.pop(name, None)
-    env.update(loopback_variables())
+    env.update(ISOLATION)
     env['ROS_DOMAIN_ID'] = str(int(domain_id))
     return env
 
@@ -148,6 +154,6 @@ def environment(overrides: Mapping[str, Optional[str]]) -> Iterator[None]:
 def isolation_overrides(domain_id: int) -> Dict[str, Optional[str]]:
     """Return the variable changes of :func:`isolated_environment` (None = removed)."""
     overrides: Dict[str, Optional[str]] = dict.fromkeys(REMOVED)
-    overrides.update(loopback_variables())
+    overrides.update(ISOLATION)
     overrides['ROS_DOMAIN_ID'] = str(int(domain_id))
     return overrides
