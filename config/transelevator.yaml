@@ -61,3 +61,4 @@
     publish_robot_description: true
     publish_markers: true
     markers_rate: 10.0
+    faults: ''

@@ -92,6 +92,9 @@ SIM_SETTINGS: Dict[str, Setting] = {
                                'the crane (and its rack) in base_link, at the latest sample'),
     'markers_rate': Setting(10.0, 'Hz', 'highest rate of markers (wall clock), each stamped '
                             'with the simulated time of its sample', 0.1, 100.0),
+    'faults': Setting('', '', 'fault schedule: a YAML list of {kind, axis, start, end, '
+                      'magnitude} (docs/faults.md); empty = healthy; the ground truth, shown '
+                      'on /diagnostics'),
 }
 """Non-physical parameters of sim_node, with Table-1-independent defaults."""
 

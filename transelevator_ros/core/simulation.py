@@ -41,6 +41,8 @@ from typing import List, NamedTuple, Optional, Sequence, Tuple
 import numpy as np
 
 from .discrete import DiscreteModel
+from .faulted_machine import FaultedPlant
+from .faults import Fault, FaultSchedule
 from .model import TranselevatorModel
 
 MAX_PENDING = 200_000
@@ -129,6 +131,7 @@ class Simulation:
         self._latest_immediate = 0
         self._applied: List[Tuple[int, Tuple[float, float, float]]] = [(0, (0.0, 0.0, 0.0))]
         self._timeouts: List[Timeout] = []
+        self.plant: Optional[FaultedPlant] = None
 
     # --- configuration -------------------------------------------------------------------
     @property
@@ -164,6 +167,29 @@ class Simulation:
                 x[3 * k], x[3 * k + 1] = model.upper_bounds[k], 0.0
         self.discrete = DiscreteModel(model, self.dt, self.chunk)
         self.x = self.discrete.check_state(x)
+        if self.plant is not None:
+            self.plant.set_model(model)
+
+    # --- faults (docs/faults.md) ------------------------------------------------------------
+    def set_faults(self, faults: Sequence[Fault]) -> None:
+        """
+        Run the machine under the fault schedule ``faults`` from now on (empty: healthy).
+
+        Times are simulated seconds; a fault whose start is past is active from the current
+        step (a jam holds the axis where it is now).
+        """
+        schedule = FaultSchedule(faults, self.physics_rate)
+        self.plant = FaultedPlant(self.model, schedule, self.dt, self.chunk) if schedule \
+            else None
+        if self.plant is not None:
+            self.x = self.plant.enter(self.step, self.x)
+
+    def active_faults(self) -> List[Fault]:
+        """Return the faults active at the current step."""
+        return self.plant.active_faults() if self.plant is not None else []
+
+    def _physics(self) -> DiscreteModel:
+        return self.plant.discrete() if self.plant is not None else self.discrete
 
     def reset(self, initial_position) -> None:
         """Back to rest at ``initial_position``: inputs 0 V, queue and watchdog cleared."""
@@ -175,6 +201,8 @@ class Simulation:
         self._latest_immediate = self.step
         self.u = np.zeros(3)
         self._applied.append((self.step, (0.0, 0.0, 0.0)))
+        if self.plant is not None:
+            self.x = self.plant.restart(self.step, self.x)
 
     # --- commands --------------------------------------------------------------------------
     def command(self, voltages: Sequence[Optional[float]], step: int,
@@ -290,6 +318,10 @@ class Simulation:
             for k, last in enumerate(self.last_command_step):
                 if last is not None and not self.timed_out[k]:
                     boundary = min(boundary, last + self.timeout_steps)
+        if self.plant is not None:
+            fault_boundary = self.plant.next_boundary(self.step)
+            if fault_boundary is not None:
+                boundary = min(boundary, fault_boundary)
         return max(boundary, self.step + 1)
 
     def advance_to(self, target: int, keep: Sequence[int] = ()) -> np.ndarray:
@@ -308,21 +340,33 @@ class Simulation:
         while self.step < target:
             self._apply_due()
             boundary = self._next_event(target)
-            states = self.discrete.advance(self.x, self.u, boundary - self.step)
+            if self.plant is None:
+                states = self.discrete.advance(self.x, self.u, boundary - self.step)
+            else:
+                self.x = self.plant.enter(self.step, self.x)
+                states = self.plant.discrete().advance(
+                    self.x, self.plant.effective_input(self.u), boundary - self.step)
             while j < len(keep) and keep[j] <= boundary:
                 kept[j] = states[keep[j] - self.step - 1]
                 j += 1
             self.x = states[-1]
             self.step = boundary
+            if self.plant is not None:
+                self.x = self.plant.enter(self.step, self.x)
+                for jj in range(j):   # a sample at an onset is the state after it
+                    if keep[jj] == boundary:
+                        kept[jj] = self.x
         self._apply_due()
         return kept
 
     def modes(self):
         """Per-axis mode of the current state (FREE, HELD_LOWER, HELD_UPPER)."""
-        return self.discrete.modes(self.x)
+        return self._physics().modes(self.x)
 
     def settled(self, axis: int) -> bool:
         """Whether ``axis`` is at rest and stays at rest under the input applied now."""
+        if self.plant is not None:
+            return self._physics().settled(self.x, self.plant.effective_input(self.u), axis)
         return self.discrete.settled(self.x, self.u, axis)
 
 

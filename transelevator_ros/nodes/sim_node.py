@@ -48,6 +48,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from .qos import command_qos, schedule_qos
 from .sim_diagnostics import CommandCounters, diagnostics
+from .sim_faults import SimFaults
 from .sim_outputs import SampleOutputs, vector_values
 from .sim_parameters import (Built, current_values, declare_all, help_text,
                              integers_as_doubles, StartupError, validate)
@@ -113,6 +114,8 @@ class TranselevatorSimulator(Node):
                                float(values['command_timeout']), built.limits)
         self.sensor = PotSensor(built.model, float(values['sensor_noise_std']),
                                 int(values['adc_bits']), int(values['seed']))
+        self.faults = SimFaults(self.core, self.sensor)
+        self.faults.apply(built.faults, built.model)
         self.grid = PublishGrid(self._physics_rate, float(values['publish_rate']))
         self.pacer = Pacer(self._physics_rate, self._factor or 1.0)
         self.counters = CommandCounters()
@@ -236,6 +239,10 @@ class TranselevatorSimulator(Node):
             self.sensor.set_model(built.model)
             self._km = np.array([ax.torque_constant for ax in built.model.params.axes])
             self.get_logger().info('physical parameters changed: model rebuilt, state kept')
+        if 'faults' in names:
+            self._catch_up_now()
+            self.faults.apply(built.faults, built.model)
+        self.faults.set_model(built.model)
         self._initial_position = built.position
         self.core.set_voltage_limit(built.limits)
         self.outputs.set_joint_names(built.names)
@@ -287,7 +294,7 @@ class TranselevatorSimulator(Node):
         if steps:
             states = self.core.advance_to(steps[-1], steps)
             self.outputs.publish_applied(self.core.drain_applied())
-            self.outputs.publish(steps, states, self.sensor.read(states),
+            self.outputs.publish(steps, states, self.faults.read(states, steps),
                                  states[:, 2::3] * self._km)
             self.visuals.sample(steps[-1], states[-1])
             self.grid.consume(len(steps))
@@ -399,7 +406,7 @@ class TranselevatorSimulator(Node):
         del request
         self._catch_up_now()
         self.core.reset(self._initial_position)
-        self.sensor.reseed()
+        self.faults.reseed()
         self.counters.clear_flags()
         self.grid.restart(self.core.step)
         self._publish_until(self.core.step)
@@ -452,6 +459,7 @@ class TranselevatorSimulator(Node):
             'simulated time dropped [s]': f'{self._slipped_steps / self._physics_rate:.6f}',
             'late ticks (caught up)': str(self._late_ticks),
             'backlog [s]': f'{behind:.6f}',
+            **self.faults.diagnostics(),
         }
         self._diagnostics_publisher.publish(diagnostics(
             self.get_fully_qualified_name(), self.outputs.stamp(self.core.step), self.core,

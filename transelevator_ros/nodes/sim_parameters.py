@@ -36,6 +36,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from ..core.faults import Fault, FaultError, parse_faults
 from ..core.model import ModelError, OUTPUT_MAPS, TranselevatorModel
 from ..core.params import (flat_parameter_names, flat_parameter_spec, ParameterError,
                            TranselevatorParams)
@@ -203,6 +204,7 @@ class Built(NamedTuple):
     position: List[float]
     limits: List[float]
     names: List[str]
+    faults: Sequence[Fault] = ()
 
 
 def validate(values: Dict[str, object]) -> Built:
@@ -245,7 +247,11 @@ def validate(values: Dict[str, object]) -> Built:
     names = list(values['joint_names'])
     if len(names) != 3 or not all(names) or len(set(names)) != 3:
         raise ParameterError(f'joint_names must be 3 distinct non-empty names, got {names}')
-    return Built(model, position, limits, names)
+    try:
+        faults = parse_faults(values['faults'])
+    except FaultError as exc:
+        raise ParameterError(str(exc)) from None
+    return Built(model, position, limits, names, faults)
 
 
 def _type_name(value) -> str:

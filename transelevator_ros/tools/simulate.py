@@ -35,6 +35,8 @@ import numpy as np
 from .output_formats import (FORMATS, OUTPUT_COLUMNS, output_format, OutputError, write_csv,
                              write_output)
 from ..core.discrete import DiscreteModel
+from ..core.faulted_machine import FaultedPlant, FaultySensor
+from ..core.faults import Fault, FaultError, FaultSchedule, parse_faults, read_faults_file
 from ..core.files import read_time_table
 from ..core.model import ModelError, TranselevatorModel
 from ..core.pacing import PublishGrid
@@ -131,12 +133,14 @@ def output_rows(steps: int, dt: float, output_rate: Optional[float]) -> np.ndarr
 
 def run(model: TranselevatorModel, schedule: InputSchedule, duration: float, dt: float,
         initial_position=(0.0, 0.0, 0.0), machine: Machine = Machine(),
-        output_rate: Optional[float] = None) -> Run:
+        output_rate: Optional[float] = None, faults: Sequence[Fault] = ()) -> Run:
     """
     Simulate ``schedule`` for ``duration`` s from rest at ``initial_position``.
 
     The inputs go through the actuator's voltage limit and the outputs through the sensor
     (noise, ADC) exactly as in sim_node: one noise draw per row of the output grid.
+    ``faults`` (docs/faults.md) change the machine and the readings as sim_node's parameter
+    ``faults`` does, on the step grid of ``dt``.
     """
     steps = step_count(duration, dt)
     try:
@@ -146,10 +150,14 @@ def run(model: TranselevatorModel, schedule: InputSchedule, duration: float, dt:
     except (ModelError, SensorError, SimulationError) as exc:
         raise InputError(str(exc)) from None
     rows = output_rows(steps, dt, output_rate)
-    discrete = DiscreteModel(model, dt)
     inputs = clamp_voltages(schedule.per_step(steps + 1, dt), limits)
-    states = discrete.simulate(x0, inputs[:-1])[rows]
-    return Run(rows * dt, inputs[rows], states, sensor.read(states))
+    if not faults:
+        states = DiscreteModel(model, dt).simulate(x0, inputs[:-1])[rows]
+        return Run(rows * dt, inputs[rows], states, sensor.read(states))
+    fault_schedule = FaultSchedule(faults, 1.0 / dt)
+    states = FaultedPlant(model, fault_schedule, dt).simulate(x0, inputs[:-1])[rows]
+    readings = FaultySensor(sensor, fault_schedule, model).read(states, rows)
+    return Run(rows * dt, inputs[rows], states, readings)
 
 
 def machine_from(flat, args) -> Machine:
@@ -190,6 +198,9 @@ def build_parser() -> argparse.ArgumentParser:
     machine.add_argument('--noise-std', type=float, help='sensor noise std, V (default 0)')
     machine.add_argument('--adc-bits', type=int, help='ADC bits over 0..Vomax (default 0: off)')
     machine.add_argument('--seed', type=int, help='seed of the sensor noise (default 0)')
+    parser.add_argument('--faults', metavar='FILE.yaml',
+                        help='fault schedule (docs/faults.md: a YAML list of kind, axis, '
+                        "start, end, magnitude); default: the params file's faults, if any")
     parser.add_argument('--output-rate', type=float, metavar='HZ',
                         help="one row every 1/HZ s (sim_node's publish_rate grid and noise "
                         'draws); default: every step')
@@ -216,14 +227,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             schedule = constant_schedule(args.voltages or PAPER_INPUT_VOLTAGES)
         if args.output:
             output_format(args.output)   # a bad path fails before the run
+        faults = read_faults_file(args.faults) if args.faults else parse_faults(
+            flat.get('faults', '') or '')
         result = run(model, schedule, args.duration, dt, position, machine_from(flat, args),
-                     args.output_rate)
+                     args.output_rate, faults)
         if args.output:
             write_output(args.output, result, model)
         else:
             write_csv(result, sys.stdout.buffer)
             sys.stdout.flush()
-    except (InputError, ConfigError, ModelError, OutputError) as exc:
+    except (InputError, ConfigError, ModelError, OutputError, FaultError) as exc:
         parser.exit(2, f'simulate: error: {exc}\n')
     except BrokenPipeError:
         sys.stderr.close()
