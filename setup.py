@@ -55,6 +55,7 @@ setup(
             'controller_node = transelevator_ros.nodes.controller_node:main',
             'storage_cycle = transelevator_ros.nodes.storage_cycle:main',
             'fleet_node = transelevator_ros.nodes.fleet_node:main',
+            'monitor_node = transelevator_ros.nodes.monitor_node:main',
             'transelevator = transelevator_ros.tools.cli:main',
         ],
         # the pytest plugin (fixtures transelevator_sim, transelevator_sim_factory, ros_domain):

@@ -27,6 +27,7 @@ SUBCOMMANDS = {
                'write an identification input schedule (PRBS, steps, chirp) as CSV'),
     'identify': ('transelevator_ros.tools.identify',
                  'fit the model to a recording (CSV or bag), write a params file'),
+    'monitor': ('transelevator_ros.tools.monitor', 'find faults in a recording (shadow monitor)'),
 }
 """Subcommand name: (module with a ``main(argv)``, one-line summary)."""
 
