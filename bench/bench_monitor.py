@@ -34,6 +34,7 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')  # before numpy, as the packa
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np  # noqa: E402
+from scipy.optimize import minimize_scalar  # noqa: E402
 from scipy.stats import chi2  # noqa: E402
 
 from transelevator_ros.core.faults import check_faults, KINDS  # noqa: E402
@@ -153,6 +154,58 @@ def percentile(values, q):
     return ordered[min(len(ordered) - 1, max(0, math.ceil(q * len(ordered)) - 1))]
 
 
+def readings(params, condition, faults, seconds=4.5):
+    """Return the noise-free pot voltages (n, 3) from 2 s on of a run with ``faults``."""
+    result = run(TranselevatorModel(params), motion_schedule(params, seconds,
+                                                             condition == 'motion'),
+                 seconds, 1.0 / RATE, (0.2, 0.14, 0.1), Machine(), SAMPLE, check_faults(faults))
+    return result.outputs[int(2.0 * SAMPLE):]
+
+
+def separation(params, condition, one, other, low, high):
+    """Return min over the other's magnitude of sum((y_one - y_other)^2) / sigma^2."""
+    target = readings(params, condition, [one])
+    spec = KINDS[other['kind']]
+
+    def cost(value):
+        return float(np.sum((target - readings(params, condition, [dict(
+            other, **{spec.key: value})])) ** 2)) / NOISE ** 2
+    fit = minimize_scalar(cost, bounds=(low, high), method='bounded',
+                          options={'xatol': 1e-4 * (high - low)})
+    return float(fit.fun), float(fit.x)
+
+
+def fisher_section() -> None:
+    """Print the computed reasons for the pairs grouped (docs/faults.md)."""
+    params = TranselevatorParams()
+    print('\n| pair | where | information or separation | reading |')
+    print('|---|---|---|---|')
+    healthy = readings(params, 'rest', [])
+    for kind, key, value in (('torque_loss', 'factor', 0.7), ('friction', 'damping', 10.0),
+                             ('winding_resistance', 'factor', 2.0)):
+        for axis in ('x', 'y'):
+            fault = {'kind': kind, 'axis': axis, 'start': 2.0, key: value}
+            delta = readings(params, 'rest', [fault]) - healthy
+            print(f'| {kind} at rest at 0 V | {axis} | sum (dy/sigma)^2 = '
+                  f'{float(np.sum(delta ** 2)) / NOISE ** 2:.3g} | no output at all: the fault '
+                  'acts through i and v, both 0 |')
+    for condition in ('rest', 'motion'):
+        value, fitted = separation(params, condition, {'kind': 'pot_gain', 'axis': 'x',
+                                                       'start': 2.0, 'factor': 1.05},
+                                   {'kind': 'pot_offset', 'axis': 'x', 'start': 2.0},
+                                   -0.5, 0.5)
+        print(f'| pot_gain 1.05 vs pot_offset | x {condition} | min separation {value:.3g} '
+              f'(offset {fitted:.4g} V) | {"indistinguishable" if value < 1 else "apart"} |')
+    for condition in ('rest', 'motion'):
+        value, fitted = separation(params, condition, {'kind': 'torque_loss', 'axis': 'z',
+                                                       'start': 2.0, 'factor': 0.7},
+                                   {'kind': 'winding_resistance', 'axis': 'z', 'start': 2.0},
+                                   0.5, 3.0)
+        print(f'| torque_loss 0.7 vs winding_resistance | z {condition} | min separation '
+              f'{value:.3g} (factor {fitted:.4g}) | '
+              f'{"indistinguishable" if value < 1 else "apart"} |')
+
+
 def main(argv=None) -> int:
     """Run the suite and the fault-free hours; print the table."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
@@ -214,6 +267,7 @@ def main(argv=None) -> int:
     print(f'\nfalse alarms: {alarms} in {hours:g} simulated hours of varied motion '
           f'({runs} runs of {run_seconds:g} s) = {alarms / hours:.3g} per hour; one-sided 95 % '
           f'upper bound {upper:.3g} per hour')
+    fisher_section()
     print(f'wall time: suite {suite_wall:.0f} s, fault-free {time.perf_counter() - wall:.0f} s '
           f'(noise {NOISE * 1000:g} mV, samples {SAMPLE:g} Hz, physics {RATE:g} Hz)')
     return 0

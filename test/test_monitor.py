@@ -108,3 +108,13 @@ def test_transelevator_monitor_prints_each_detection_with_its_time(tmp_path):
     bad = subprocess.run(command + ['monitor', str(tmp_path / 'none.csv')],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.startswith('monitor: error:')
+
+
+def test_broken_samples_are_left_out_and_a_jump_far_ahead_restarts_the_warm_up():
+    monitor, _ = monitored(seconds=2.0)
+    step = monitor.step
+    out = monitor.feed([step + 10, step + 20], [[math.nan, 1.0, 1.0], [np.inf, 0.0, 0.0]])
+    assert np.all(np.isnan(out)) and monitor.invalid_samples == 2 and monitor.step == step
+    assert monitor.status(0)[0] == OK
+    monitor.feed([step + 10 ** 9], [[1.0, 1.0, 1.0]])
+    assert monitor.gaps == 1 and monitor.status(0)[1].startswith('warming up (1/50')

@@ -31,16 +31,15 @@ import math
 from typing import List, NamedTuple
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from .faulted_machine import FaultedPlant
 from .faults import Fault, FaultSchedule
 
-ACTUATOR_RANGES = {'torque_loss': (0.1, 0.999), 'winding_resistance': (0.2, 10.0)}
+ACTUATOR_RANGES = {'torque_loss': (0.3, 0.999), 'winding_resistance': (0.3, 6.0)}
 """Search ranges of the factors fitted (the fault's factor)."""
 
-FRICTION_RANGE = 20.0
-"""Friction is searched up to this multiple of the axis's own back-emf damping km kb n / R."""
+FRICTION_RANGE = (0.05, 20.0)
+"""Friction is searched over these multiples of the axis's own back-emf damping km kb n / R."""
 
 
 EXACT = 1e-6
@@ -81,17 +80,46 @@ def change_point(e: np.ndarray) -> int:
     return int(np.argmax(np.abs(tail) / np.sqrt(counts)))
 
 
+def departure_point(e: np.ndarray, last: int) -> int:
+    """
+    Return the most likely onset of a drift of ``e`` (a ramp and a parabola from it on).
+
+    An actuator fault changes a force: the residual departs from 0 smoothly, like
+    ``a (k - j) + b (k - j)^2`` after its onset j, rather than as a step.
+    """
+    n = len(e)
+    k = np.arange(n, dtype=float)
+    best, where = math.inf, 1
+    for j in range(1, last + 1):
+        after = np.maximum(k - j, 0.0)
+        basis = np.column_stack([after, after * after])
+        coefficients, *_ = np.linalg.lstsq(basis, e, rcond=None)
+        rss = float(np.sum((e - basis @ coefficients) ** 2))
+        if rss < best:
+            best, where = rss, j
+    return where
+
+
 FINE = range(-12, 3)
 """Onsets tried for the kinds without magnitude: samples around the change point."""
 
 COARSE = (-40, -25)
 """... and these earlier ones (a slow drift departs long before its change point)."""
 
-FITTED_ONSETS = (0, -4, -15)
-"""Onsets tried for the kinds with a fitted magnitude."""
+FITTED_ONSETS = (-25,)
+"""Onsets scanned for the kinds with a fitted magnitude: from the change point, ..."""
 
-REFINE = 9
-"""Evaluations of the bounded scalar search of a magnitude, per kind and onset."""
+FITTED_NEAR_HINT = tuple(range(-6, 1))
+"""... from the start of the window of the test that fired, ..."""
+
+DEPARTURE_ONSETS = (-1, 0)
+"""... and from the drift's onset (:func:`departure_point`)."""
+
+GRID = 7
+"""Magnitudes tried per fitted kind and onset before the search is refined."""
+
+PARABOLIC = 3
+"""Parabolic steps of the magnitude's search at the first onset."""
 
 
 class _Window:
@@ -111,12 +139,14 @@ class _Window:
         last = min(int(np.searchsorted(self.steps, detected_step)), self.n - 1)
         self.cp = change_point(self.r[:last + 1] / self.sigma)
         self.hint = int(np.searchsorted(self.steps, first))
+        self.departure = departure_point(self.r / self.sigma, last)
         self.scores: List[Hypothesis] = []
         self._plants = {}
 
-    def onsets(self, offsets, near_hint=(0,)) -> List[int]:
-        """Return candidate onset samples: ``offsets`` from the change point, and the hint's."""
-        chosen = [self.cp + b for b in offsets] + [self.hint + b for b in near_hint]
+    def onsets(self, offsets, near_hint=(0,), near_departure=()) -> List[int]:
+        """Return candidate onsets: ``offsets`` from the change point, the hint's, the drift's."""
+        chosen = [self.cp + b for b in offsets] + [self.hint + b for b in near_hint] + [
+            self.departure + b for b in near_departure]
         return sorted({min(max(1, j), self.n - 1) for j in chosen})
 
     def predicted(self, kind: str, magnitude: float, j0: int, lead: float = 0.0) -> np.ndarray:
@@ -173,18 +203,44 @@ class _Window:
                      after_y - self.predicted('payload_drop', math.nan, j0), k=0)
 
     def fitted_kind(self, kind: str, low: float, high: float) -> None:
-        """Fit the magnitude of ``kind`` at each fitted onset (factors on a log scale)."""
-        logarithmic = kind != 'friction'
-        bounds = (math.log(low), math.log(high)) if logarithmic else (low, high)
-        for j0 in self.onsets(FITTED_ONSETS):
-            def cost(z, j0=j0):
-                theta = math.exp(z) if logarithmic else z
-                return float(np.sum((self.y[j0:] - self.predicted(kind, theta, j0)) ** 2))
-            fit = minimize_scalar(cost, bounds=bounds, method='bounded',
-                                  options={'xatol': 2e-3 * (bounds[1] - bounds[0]),
-                                           'maxiter': REFINE})
-            theta = math.exp(float(fit.x)) if logarithmic else float(fit.x)
-            self.add(kind, theta, j0, self.y[j0:] - self.predicted(kind, theta, j0))
+        """
+        Fit the onset and magnitude of ``kind`` together (the magnitude on a log scale).
+
+        Onset and magnitude trade off along a narrow ridge (a later onset and a larger fault
+        explain the same drift), so the magnitude is fitted at every candidate onset: a grid
+        of :data:`GRID` magnitudes and parabolic steps at the drift's onset, then from one
+        onset to the next, parabolic steps from the neighbour's optimum (the ridge is
+        smooth in the onset).
+        """
+        bounds = (math.log(low), math.log(high))
+        grid = np.linspace(bounds[0], bounds[1], GRID)
+
+        def cost(z, j0):
+            z = min(max(z, bounds[0]), bounds[1])
+            return float(np.sum((self.y[j0:] - self.predicted(kind, math.exp(z), j0)) ** 2)
+                         + np.sum(self.r[:j0] ** 2)), z
+
+        def parabolic(z, step, j0, steps):
+            best = cost(z, j0)
+            for _ in range(steps):
+                (low_c, low_z), (high_c, high_z) = cost(z - step, j0), cost(z + step, j0)
+                curvature = low_c + high_c - 2.0 * best[0]
+                move = 0.5 * step * (low_c - high_c) / curvature if curvature > 0 else (
+                    step if high_c < low_c else -step)
+                trial = cost(z + max(-2.0 * step, min(2.0 * step, move)), j0)
+                best = min(best, (low_c, low_z), (high_c, high_z), trial)
+                z, step = best[1], step * 0.3
+            return best
+        candidates = self.onsets(FITTED_ONSETS, FITTED_NEAR_HINT, DEPARTURE_ONSETS)
+        start = min(candidates, key=lambda j: abs(j - self.departure))
+        coarse = min(cost(z, start) for z in grid)
+        results = {start: parabolic(coarse[1], grid[1] - grid[0], start, PARABOLIC)}
+        for j0 in sorted(candidates, key=lambda j: abs(j - start))[1:]:
+            nearest = min(results, key=lambda j: abs(j - j0))
+            results[j0] = parabolic(results[nearest][1], 0.05, j0, 2)
+        j0 = min(results, key=lambda j: results[j][0])
+        theta = math.exp(results[j0][1])
+        self.add(kind, theta, j0, self.y[j0:] - self.predicted(kind, theta, j0))
 
 
 def isolate(monitor, axis: int, rows: np.ndarray, detected_step: int,
@@ -203,7 +259,7 @@ def isolate(monitor, axis: int, rows: np.ndarray, detected_step: int,
         window.machine_kinds(j0)
     ax = monitor.model.params.axes[axis]
     natural = ax.torque_constant * ax.back_emf_constant * ax.transmission / ax.resistance
-    for kind, (low, high) in dict(ACTUATOR_RANGES,
-                                  friction=(0.0, FRICTION_RANGE * natural)).items():
+    friction = (FRICTION_RANGE[0] * natural, FRICTION_RANGE[1] * natural)
+    for kind, (low, high) in dict(ACTUATOR_RANGES, friction=friction).items():
         window.fitted_kind(kind, low, high)
     return max(window.scores, key=lambda h: h.score)

@@ -97,6 +97,9 @@ MIN_SIGMA = 1e-6
 BUFFER = 4000
 """Samples kept for isolation and for the windows."""
 
+MAX_GAP = 600.0
+"""s: a sample this far after the previous one restarts the monitor (no hours of shadow)."""
+
 
 class ShadowMonitor:
     """
@@ -121,6 +124,8 @@ class ShadowMonitor:
                                               settings.variance_window))
         self._frozen_test = settings.noise_std > 0.0 and settings.adc_bits == 0
         self.late_inputs = 0
+        self.invalid_samples = 0
+        self.gaps = 0
         self._input_steps: List[int] = [0]
         self._input_values: List[np.ndarray] = [np.zeros(3)]
         self.set_model(model)
@@ -227,6 +232,15 @@ class ShadowMonitor:
         steps = np.asarray(steps, dtype=np.int64).reshape(-1)
         y = np.asarray(readings, dtype=float).reshape(-1, 3)
         out = np.full((len(steps), 3), np.nan)
+        finite = np.all(np.isfinite(y), axis=1)
+        if not finite.all():   # a broken sample says nothing: left out, counted
+            self.invalid_samples += int((~finite).sum())
+            keep = np.flatnonzero(finite)
+            out[keep] = self.feed(steps[keep], y[keep])
+            return out
+        if self.step is not None and len(steps) and steps[-1] - self.step > MAX_GAP * self.rate:
+            self.gaps += 1   # a jump far ahead (a reset, a far-future stamp): start again
+            self.restart()
         if self.step is not None:
             fresh = steps > self.step
             steps, y, out_index = steps[fresh], y[fresh], np.flatnonzero(fresh)

@@ -186,6 +186,8 @@ class TranselevatorMonitor(Node):
             values = {'samples': str(self.samples), 'inputs': str(self.inputs),
                       'samples before the crane was known': str(self.waited),
                       'late inputs': str(self.monitor.late_inputs),
+                      'invalid samples (left out)': str(self.monitor.invalid_samples),
+                      'restarts after a jump in time': str(self.monitor.gaps),
                       'crane parameters': 'known' if self.ready() else 'waiting for the sim',
                       'payload_mass [kg]': f'{self.monitor.model.params.payload_mass:g}'}
             if found is not None:
