@@ -33,10 +33,15 @@ def holding(payload: float) -> float:
 
 
 def schedule(payload: float, seconds: float):
-    """Square waves moving every axis (the lift about its holding voltage)."""
+    """
+    Steps moving every axis (the lift about its holding voltage).
+
+    Other levels and times than bench/bench_monitor.py's suite, which the monitor's
+    thresholds were chosen on.
+    """
     hold = holding(payload)
-    return [(float(t), (14.0 * s, hold + 0.25 * s, 1.5 * s))
-            for t, s in zip(np.arange(0.0, seconds, 1.0), [1, 1, -1, -1] * 100)]
+    return [(round(float(t), 2), (11.0 * s, hold + 0.2 * s, 1.2 * s))
+            for t, s in zip(np.arange(0.0, seconds, 0.8), [1, 1, -1, 1, -1, -1] * 100)]
 
 
 def monitor_status(sim, axis: str):
@@ -72,23 +77,23 @@ def wait_for_samples(sim):
 
 
 @pytest.mark.transelevator_sim(dict(LOCKSTEP, payload_mass=2.0, faults=(
-    '[{kind: torque_loss, axis: x, start: 1.5, factor: 0.7},'
-    ' {kind: pot_offset, axis: z, start: 1.7, volts: 0.05}]')))
+    '[{kind: torque_loss, axis: x, start: 1.7, factor: 0.7},'
+    ' {kind: pot_offset, axis: z, start: 1.9, volts: 0.05}]')))
 def test_an_actuator_and_a_sensor_fault_are_found_on_their_axes(transelevator_sim):
     sim = transelevator_sim
     monitor = start_monitor(sim)
     try:
-        sim.run_schedule(schedule(2.0, 4.0), 3.6)
+        sim.run_schedule(schedule(2.0, 4.0), 3.8)
         wait_for_samples(sim)
         sim.spin_until(lambda: monitor_status(sim, 'x')[0] == 2 and monitor_status(
             sim, 'z')[0] == 2, message='ERROR on x and z')
         level, text, values = monitor_status(sim, 'x')
         assert values['kind'] == 'torque_loss' and 'torque_loss' in text, text
-        assert 1.5 <= float(values['detected [s]']) <= 2.0
+        assert 1.7 <= float(values['detected [s]']) <= 2.2, 'within 0.5 s'
         assert abs(float(values['magnitude']) - 0.7) < 0.07
         level, text, values = monitor_status(sim, 'z')
         assert values['kind'] == 'pot_offset' and abs(float(values['magnitude']) - 0.05) < 0.005
-        assert 1.7 <= float(values['detected [s]']) <= 2.7
+        assert 1.9 <= float(values['detected [s]']) <= 2.9, 'within 1 s'
         assert monitor_status(sim, 'y')[0] == 0, 'the announced payload is no fault'
     finally:
         stop_process(monitor)
