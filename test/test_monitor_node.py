@@ -34,7 +34,7 @@ def holding(payload: float) -> float:
 
 def schedule(payload: float, seconds: float):
     """
-    Steps moving every axis (the lift about its holding voltage).
+    Return steps moving every axis (the lift about its holding voltage).
 
     Other levels and times than bench/bench_monitor.py's suite, which the monitor's
     thresholds were chosen on.
