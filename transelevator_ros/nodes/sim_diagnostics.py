@@ -27,6 +27,7 @@ from typing import Dict, List, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
+from .sim_guards import health
 from ..core.model import FREE, HELD_LOWER, HELD_UPPER
 from ..core.params import AXES
 from ..core.simulation import CommandOutcome, Simulation
@@ -145,7 +146,20 @@ def simulation_values(sim, wall: float) -> Dict[str, str]:
         'backlog [s]': f'{(sim._due_step() - sim.core.step) / rate:.6f}',
         'waits for readers (window full)': str(sim.outputs.waits),
         'waiting for commands for [s]': f'{sim.core_wait.waited(wall):.3f}',
+        **sim.faults.diagnostics(),
     }
+
+
+def crane_status(sim, wall: float) -> DiagnosticArray:
+    """Return the DiagnosticArray a simulator publishes now (its health, timing and faults)."""
+    problems, errors = health(sim, wall)
+    if sim._slips:
+        problems.append(f'fell behind {sim._slips} times '
+                        f'({sim._slipped_steps / sim.core.physics_rate:.3f} s dropped)')
+    state = 'paused' if sim._paused else 'lockstep' if sim._lockstep else 'running'
+    return diagnostics(sim.get_fully_qualified_name(), sim.outputs.stamp(sim.core.step),
+                       sim.core, sim.counters, simulation_values(sim, wall), problems, state,
+                       errors)
 
 
 def diagnostics(name: str, stamp, core: Simulation, counters: CommandCounters,

@@ -48,10 +48,9 @@ from std_srvs.srv import SetBool, Trigger
 
 from .parameter_check import applying_files
 from .qos import command_qos, schedule_qos
-from .sim_diagnostics import (CommandCounters, diagnostics, report_timeouts,
-                              simulation_values)
-from .sim_guards import (health, refuse_a_twin, sized_callback,
-                         warn_beyond_lookahead)
+from .sim_diagnostics import CommandCounters, crane_status, report_timeouts
+from .sim_faults import SimFaults
+from .sim_guards import refuse_a_twin, sized_callback, warn_beyond_lookahead
 from .sim_outputs import SampleOutputs, vector_values
 from .sim_parameters import (Built, current_values, declare_all, help_text,
                              integers_as_doubles, StartupError, validate)
@@ -123,6 +122,8 @@ class TranselevatorSimulator(Node):
         self.ack_wait_logged = None
         self.sensor = PotSensor(built.model, float(values['sensor_noise_std']),
                                 int(values['adc_bits']), int(values['seed']))
+        self.faults = SimFaults(self.core, self.sensor)
+        self.faults.apply(built.faults, built.model)
         self.grid = PublishGrid(self._physics_rate, float(values['publish_rate']))
         self.pacer = Pacer(self._physics_rate, self._factor or 1.0)
         self.counters = CommandCounters()
@@ -251,6 +252,10 @@ class TranselevatorSimulator(Node):
             self.sensor.set_model(built.model)
             self._km = np.array([ax.torque_constant for ax in built.model.params.axes])
             self.get_logger().info('physical parameters changed: model rebuilt, state kept')
+        if 'faults' in names:
+            self._catch_up_now()
+            self.faults.apply(built.faults, built.model)
+        self.faults.set_model(built.model)
         self._initial_position = built.position
         self.core.set_voltage_limit(built.limits)
         self.outputs.set_joint_names(built.names)
@@ -304,7 +309,7 @@ class TranselevatorSimulator(Node):
         if steps:
             states = self.core.advance_to(steps[-1], steps)
             self.outputs.publish_applied(self.core.drain_applied())
-            self.outputs.publish(steps, states, self.sensor.read(states),
+            self.outputs.publish(steps, states, self.faults.read(states, steps),
                                  states[:, 2::3] * self._km)
             self.visuals.sample(steps[-1], states[-1])
             self.grid.consume(len(steps))
@@ -428,7 +433,7 @@ class TranselevatorSimulator(Node):
         del request
         self._catch_up_now()
         self.core.reset(self._initial_position)
-        self.sensor.reseed()
+        self.faults.reseed()
         self.counters.clear_flags()
         self.grid.restart(self.core.step)
         self._publish_until(self.core.step)
@@ -464,17 +469,8 @@ class TranselevatorSimulator(Node):
 
     # --- diagnostics ---------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
-        if not self.context.ok():
-            return
-        wall = time.monotonic()
-        problems, errors = health(self, wall)
-        if self._slips:
-            problems.append(f'fell behind {self._slips} times '
-                            f'({self._slipped_steps / self._physics_rate:.3f} s dropped)')
-        state = 'paused' if self._paused else 'lockstep' if self._lockstep else 'running'
-        self._diagnostics_publisher.publish(diagnostics(
-            self.get_fully_qualified_name(), self.outputs.stamp(self.core.step), self.core,
-            self.counters, simulation_values(self, wall), problems, state, errors))
+        if self.context.ok():
+            self._diagnostics_publisher.publish(crane_status(self, time.monotonic()))
 
 
 def usage() -> str:

@@ -29,6 +29,7 @@ SUBCOMMANDS = {
                  'fit the model to a recording (CSV or bag), write a params file'),
     'view': ('transelevator_ros.tools.view',
              'the crane live or from a bag in the Rerun viewer (the view extra)'),
+    'monitor': ('transelevator_ros.tools.monitor', 'find faults in a recording (shadow monitor)'),
 }
 """Subcommand name: (module with a ``main(argv)``, one-line summary)."""
 
