@@ -31,6 +31,10 @@ Run from the source tree: ``python bench/bench_controller.py [--payload 5] [--sk
    storage_cycle, with the default sensor and with 5 mV; the cycle's report and the CPU
    time of controller_node and sim_node per simulated second (what real time at that rate
    needs, in % of one core), with the wall time of the run.
+5. ``--delays`` (in process, 5 mV): per publish rate, the largest constant command delay
+   (whole physics steps of 1 ms) with which the storage cycle still completes, and what
+   happens one step beyond it: the guarded controller's abort (its reason, the stops met),
+   and the same delay with the guard off (``late_samples`` huge, no path tolerance).
 """
 
 import argparse
@@ -49,9 +53,13 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from transelevator_ros.core.closed_loop import ClosedLoop, LoopConfig  # noqa: E402
-from transelevator_ros.core.cycle import CycleSpec, run_cycle  # noqa: E402
+from transelevator_ros.core.cycle import CycleSpec, run_cycle, stops_met  # noqa: E402
+from transelevator_ros.core.servo import ServoSettings  # noqa: E402
 
 NOISE = 0.005
+
+SLAMMED = 0.02
+"""m/s: a stop met faster than this (twice the creep speed) was not seated, it was struck."""
 
 
 def print_legs(legs, total, bound):
@@ -88,6 +96,51 @@ def in_process(noise: float, payload: float, rate: float = 1000.0, show: bool = 
               + ' '.join(f'{v * 1e3:.3f}' for v in velocity) + ' mm/s')
         print(f'    {record.time[-1]:.1f} s simulated in {cpu:.1f} s of CPU')
     return worst, total / bound, position, velocity
+
+
+def delayed_cycle(rate: float, steps: int, payload: float, guarded: bool = True):
+    """Run the cycle with commands acting ``steps`` ms late; return (outcome, stops met)."""
+    settings = None if guarded else ServoSettings(late_samples=10 ** 9,
+                                                  path_tolerance=(0.0, 0.0, 0.0))
+    loop = ClosedLoop(config=LoopConfig(publish_rate=rate, sensor_noise_std=NOISE, seed=1,
+                                        delay_steps=steps), settings=settings)
+    try:
+        results = run_cycle(loop, CycleSpec(payload=payload), dwell=0.5, timeout=30.0)
+        worst = max(abs(e) for r in results for e in r.final_error)
+        outcome = f'completes, worst final error {worst * 1e3:.3f} mm'
+    except RuntimeError as exc:
+        outcome = str(exc)
+        loop.run_for(1.0)
+    states = loop.record().state
+    met = [abs(states[row - 1, 3 * k + 1]) for k, _, row in
+           stops_met(states, loop.plant_model.upper_bounds)]
+    return outcome, [v for v in met if v > SLAMMED], loop
+
+
+def delays(payload: float) -> None:
+    """Section 5: the largest command delay per rate, and what happens beyond it."""
+    print(f'  command delay, in process, {NOISE * 1e3:g} mV: rate, delay margins x z y and '
+          'the delay limit (0 kg), the largest delay that completes, one step beyond')
+    for rate in (100.0, 250.0, 500.0, 1000.0):
+        steps, last = 0, None
+        while True:
+            outcome, met, loop = delayed_cycle(rate, steps, payload)
+            if not outcome.startswith('completes'):
+                break
+            last = (steps, outcome, met)
+            steps += 1
+        c = loop.controller
+        margins = ' '.join(f'{s.delay_margin * 1e3:.2f}' for s in c.servos)
+        print(f'    {rate:6g} Hz  margins {margins} ms, limit '
+              f'{c.settings.delay_share * min(s.delay_margin for s in c.servos) * 1e3:.2f} ms')
+        if last is not None:
+            print(f'      {last[0]} ms: {last[1]}; stops struck (> {SLAMMED * 1e3:g} mm/s): '
+                  f'{len(last[2])}')
+        print(f'      {steps} ms, guarded: {outcome}; stops struck: {len(met)}')
+        for beyond in (steps, 2 * steps):
+            outcome, met, _ = delayed_cycle(rate, beyond, payload, guarded=False)
+            print(f'      {beyond} ms, unguarded: {outcome}; stops struck {len(met)}'
+                  + (f', fastest {max(met):.3f} m/s' if met else ''))
 
 
 def cpu_seconds(pid: int) -> float:
@@ -200,7 +253,12 @@ def main() -> int:
     parser.add_argument('--skip-ros', action='store_true', help='only the in-process part')
     parser.add_argument('--skip-process', action='store_true', help='skip the in-process part')
     parser.add_argument('--paced-only', action='store_true', help='over DDS: only paced runs')
+    parser.add_argument('--delays', action='store_true', help='only section 5: the largest '
+                        'command delay per rate (in process)')
     options = parser.parse_args()
+    if options.delays:
+        delays(options.payload)
+        return 0
     print(f'storage cycle (shelf at x 0.30 m, z 0.20 m, fork 0.20 m, lift 0.03 m, '
           f'{options.payload:g} kg), bound = minimum_time of core.min_time per leg')
     if not options.skip_process:

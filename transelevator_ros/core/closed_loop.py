@@ -21,7 +21,12 @@ The machine is sim_node's own core: :class:`~transelevator_ros.core.simulation.S
 ``physics_rate / publish_rate`` steps the sensor is read; the observer takes the sample and
 the applied-input record, the controller answers with voltages, applied from that sample
 on (sim_node's lockstep contract) or ``delay_steps`` physics steps later (a paced simulator
-receiving the command late).  Used by the tests and the benchmark.
+receiving the command late; any number of steps, and changeable mid-run), a command may be
+dropped (``drop_probability``), and :meth:`ClosedLoop.stall` runs the plant on its last
+command while the controller hears nothing (a stopped process; the simulator's watchdog
+``command_timeout`` and ``lift_brake`` act as in sim_node).  The applied-input record goes
+to the observer and to the controller (its delay watch).  Used by the tests and the
+benchmark.
 """
 
 from typing import List, NamedTuple, Optional, Sequence
@@ -47,6 +52,9 @@ class LoopConfig(NamedTuple):
     adc_bits: int = 0
     seed: int = 0
     delay_steps: int = 0
+    drop_probability: float = 0.0
+    command_timeout: float = 0.0
+    lift_brake: bool = False
 
 
 class Record(NamedTuple):
@@ -81,7 +89,14 @@ class ClosedLoop:
         self.plant_model = TranselevatorModel(params)
         self.sim = Simulation(self.plant_model, config.physics_rate, initial_position,
                               voltage_limit=settings.voltage_limit,
-                              chunk=max(self.steps_per_sample, 8))
+                              chunk=max(self.steps_per_sample, 8),
+                              command_timeout=config.command_timeout)
+        if config.lift_brake:
+            self.sim.set_lift_brake(True)
+        self.delay_steps = int(config.delay_steps)
+        self.drop_probability = float(config.drop_probability)
+        self.dropped = 0
+        self._drops = np.random.default_rng(config.seed + 1)
         self.sensor = PotSensor(self.plant_model, config.sensor_noise_std, config.adc_bits,
                                 config.seed)
         told = TranselevatorModel(params)
@@ -128,12 +143,37 @@ class ClosedLoop:
         reading = self.sensor.read(state[None])[0]
         estimate = self.observer.update(self._stamp(step), reading)
         u = self.controller.step(estimate)
-        self.sim.command(list(u), step + min(self.config.delay_steps, self.steps_per_sample))
+        if self.drop_probability and self._drops.random() < self.drop_probability:
+            self.dropped += 1
+        else:
+            self.sim.command(list(u), step + self.delay_steps)
         self.sim.advance_to(step + self.steps_per_sample)
-        for applied_step, voltages in self.sim.drain_applied():
-            self.observer.add_input(self._stamp(applied_step), voltages)
+        self._take_applied()
         estimated = np.concatenate((estimate.position, estimate.velocity))
         self._rows.append((step * self.physics_dt, state, estimated, self.sim.u.copy()))
+
+    def _take_applied(self) -> None:
+        for applied_step, voltages in self.sim.drain_applied():
+            self.observer.add_input(self._stamp(applied_step), voltages)
+            self.controller.applied(self._stamp(applied_step), voltages)
+
+    def stall(self, duration: float) -> None:
+        """
+        Let the controller hear nothing for ``duration`` s (its process stopped).
+
+        The plant runs on the commands it has (the watchdog may cut them); the samples of
+        the stall are not seen (a KEEP_LAST depth-1 reader holds only the newest), and the
+        applied records of the stall reach the observer when the loop resumes.
+        """
+        samples = max(1, int(round(duration * self.config.publish_rate)))
+        end = self.sim.step + samples * self.steps_per_sample
+        while self.sim.step < end:
+            state = self.sim.x.copy()
+            self._rows.append((self.sim.step * self.physics_dt, state,
+                               self._rows[-1][2] if self._rows else np.zeros(6),
+                               self.sim.u.copy()))
+            self.sim.advance_to(min(self.sim.step + self.steps_per_sample, end))
+        self._take_applied()
 
     def submit(self, names: Sequence[str], points: Sequence[Point]) -> float:
         """Give the controller a goal now (see :meth:`CraneController.submit`)."""
@@ -153,9 +193,10 @@ class ClosedLoop:
             self.sample()
 
     def run_until_arrived(self, timeout: float) -> Optional[float]:
-        """Run until the controller reports the goal reached; its arrival time or None."""
+        """Run until the goal is reached (its arrival time) or aborted or timed out (None)."""
         end = self.time + timeout
-        while self.controller.arrival is None and self.time < end:
+        while (self.controller.arrival is None and self.controller.state != 'aborted'
+               and self.time < end):
             self.sample()
         return self.controller.arrival
 

@@ -41,6 +41,7 @@ integral ``xi[k+1] = xi[k] + T (q[k] - q_r[k])`` (integral action), Bryson weigh
 (:class:`ServoTuning`: the error of each state that costs as much as the voltage limit).
 """
 
+import math
 from typing import NamedTuple, Tuple
 
 import numpy as np
@@ -154,3 +155,66 @@ def servo_gain(model: TranselevatorModel, axis: int, period: float,
     gain = np.linalg.solve(r + b.T @ cost @ b, b.T @ cost @ a).reshape(4)
     closed = np.linalg.eigvals(a - b @ gain.reshape(1, 4)).astype(complex)
     return gain, np.log(closed) / period
+
+
+def _delayed_loop(model: TranselevatorModel, axis: int, period: float, gain: np.ndarray,
+                  delay: float) -> np.ndarray:
+    """
+    Closed-loop matrix of the servo law with its input applied ``delay`` s after the sample.
+
+    With ``delay = (d + f) T`` (``d`` whole periods, ``0 <= f < 1``) the input held over
+    sample ``k`` is ``u[k-d-1]`` for the first ``f T`` and ``u[k-d]`` for the rest (the
+    modified z-transform of a ZOH with a delay): ``x+ = Ad x + B1 u[k-d-1] + B0 u[k-d]``,
+    ``B0 = G((1 - f) T)``, ``B1 = Phi((1 - f) T) G(f T)``, ``G(t) = int_0^t e^(A s) ds B``.
+    The state is ``[q, v, i, xi, u[k-1] ... u[k-d-1]]``.
+    """
+    whole = int(math.floor(delay / period + 1e-12))
+    fraction = delay / period - whole
+    augmented = model.augmented_axis_matrix(axis, FREE)[:4, :4]
+    late = expm(augmented * (1.0 - fraction) * period)
+    early = expm(augmented * fraction * period)
+    b0 = late[:3, 3]
+    b1 = late[:3, :3] @ early[:3, 3]
+    ad = expm(augmented * period)[:3, :3]
+    size = 4 + whole + 1
+    loop = np.zeros((size, size))
+    loop[:3, :3] = ad
+    loop[3, 0], loop[3, 3] = period, 1.0
+    law = -np.asarray(gain, dtype=float)          # u[k] = law @ [q, v, i, xi]
+    if whole == 0:
+        loop[:3, :4] += np.outer(b0, law)           # u[k] acts within the sample
+    else:
+        loop[:3, 4 + whole - 1] += b0               # u[k-d]
+    loop[:3, 4 + whole] += b1                       # u[k-d-1]
+    loop[4, :4] = law                               # the input history shifts by one
+    for j in range(1, whole + 1):
+        loop[4 + j, 4 + j - 1] = 1.0
+    return loop
+
+
+def delay_margin(model: TranselevatorModel, axis: int, period: float, gain: np.ndarray,
+                 longest: float = 0.05) -> float:
+    """
+    Return the shortest input delay (s) that makes the servo loop of ``axis`` unstable.
+
+    The loop is the LQR law on the exact state (the observer reads the applied inputs with
+    their stamps, so its estimate is not delayed; by the separation principle the margin is
+    the state-feedback one) and the exact ZOH axis with the delayed input of
+    :func:`_delayed_loop`.  Scanned in steps of one period, then bisected to 10 us;
+    ``longest`` when still stable there.
+    """
+    def stable(delay):
+        return float(np.max(np.abs(np.linalg.eigvals(
+            _delayed_loop(model, axis, period, gain, delay))))) < 1.0
+
+    step = period
+    low = 0.0
+    while low + step <= longest:
+        if not stable(low + step):
+            high = low + step
+            while high - low > 1e-5:
+                middle = 0.5 * (low + high)
+                low, high = (middle, high) if stable(middle) else (low, middle)
+            return low
+        low += step
+    return longest

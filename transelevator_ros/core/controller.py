@@ -30,6 +30,16 @@ Goals:
   name a stop, and an axis resting on a stop leaves it with a single point.
 
 A refused goal changes nothing (the crane does not move) and its reason is returned.
+
+A goal is judged as ros2_control's joint_trajectory_controller judges one: an estimated
+error from the reference beyond ``path_tolerance`` while it runs, or an axis outside
+``goal_tolerance`` ``goal_time`` after its planned end, aborts it; so does a loop that is
+late (a command delay beyond ``delay_share`` of the delay margin on ``late_samples``
+commands in a row, :mod:`~transelevator_ros.core.supervision`) or stalled (a gap between
+answered samples as long).  An aborted crane is stopped without feedback (0 V on the travel
+and the fork, the told load's hold voltage on the lift: no delay can destabilise it) until
+the next goal, which is planned from where the crane is.  Arrival is not latched: an axis
+that leaves its goal tolerance afterwards is reported (state ``left the goal``).
 """
 
 import math
@@ -41,7 +51,9 @@ from .model import TranselevatorModel
 from .observer import Estimate
 from .params import AXES
 from .servo import AxisServo, feasible, ServoSettings
-from .trajectory import hermite_reference, TrajectoryError
+from .supervision import Abort, DelayWatch
+from .timed_reference import hermite_reference, MAX_TIMED_DURATION, MAX_TIMED_POINTS
+from .trajectory import TrajectoryError
 
 JOINT_NAMES = ('x_travel', 'z_lift', 'y_fork')
 """Default joint names, in axis order x z y (the simulator's ``joint_names``)."""
@@ -74,6 +86,9 @@ class Status(NamedTuple):
     modes: Tuple[str, str, str]
     arrival: Optional[float]
     message: str
+    level: str = 'ok'
+    """'ok', 'warn' (a refusal or an axis off its goal after the arrival), 'error' (aborted)."""
+    abort: Optional[Abort] = None
 
 
 class CraneController:
@@ -101,6 +116,13 @@ class CraneController:
         self.message = ''
         self.time = 0.0
         self._estimate: Optional[Estimate] = None
+        self.abort: Optional[Abort] = None
+        self.aborts = 0
+        self.off_goal = ''
+        self.delays = DelayWatch()
+        self._late_streak = 0
+        self._last_sample: Optional[float] = None
+        self.longest_gap = 0.0
 
     @property
     def estimate(self) -> Optional[Estimate]:
@@ -155,6 +177,9 @@ class CraneController:
 
         :raises GoalError: the goal is refused (nothing changes)
         """
+        if len(points) > MAX_TIMED_POINTS:
+            raise GoalError(f'the trajectory has {len(points)} points: at most '
+                            f'{MAX_TIMED_POINTS} are taken')
         axes = self._axes_of(names)
         if not points:
             raise GoalError('the trajectory has no point')
@@ -165,8 +190,17 @@ class CraneController:
             if point.velocities and len(point.velocities) != len(axes):
                 raise GoalError(f'point {number} has {len(point.velocities)} velocities for '
                                 f'{len(axes)} joints')
+            if not all(math.isfinite(float(v)) for v in point.velocities):
+                raise GoalError(f'point {number} has a velocity that is not finite')
+            if not math.isfinite(float(point.time)):
+                raise GoalError(f'point {number} has time {point.time!r}')
+            if len(points) > 1 and float(point.time) > MAX_TIMED_DURATION:
+                raise GoalError(f'point {number} is at {float(point.time):.6g} s: at most '
+                                f'{MAX_TIMED_DURATION:g} s are taken')
         if not self.started:
             raise GoalError('no estimate of the crane yet (is the simulator publishing?)')
+        if any(servo.open_loop for servo in self.servos):
+            self._restart(t)
         for axis in axes:
             reason = self.servos[axis].can_move()
             if reason:
@@ -181,9 +215,17 @@ class CraneController:
         self.goal += 1
         self.goal_start, self.goal_end = t, end
         self.arrival, self._settled_since = None, None
+        self.abort, self.off_goal, self._late_streak = None, '', 0
         self.state = 'moving'
         self.message = f'goal {self.goal} accepted'
         return end
+
+    def _restart(self, t: float) -> None:
+        """Take the stopped axes over again from the latest estimate (after an abort)."""
+        estimate = self._estimate
+        for k, servo in enumerate(self.servos):
+            if servo.open_loop:
+                servo.start(t, float(estimate.position[k]), estimate.modes[k])
 
     def _submit_timed(self, t: float, axes: List[int], points: Sequence[Point]) -> float:
         times = [0.0] + [float(p.time) for p in points]
@@ -226,15 +268,125 @@ class CraneController:
                 servo.start(t, float(estimate.position[k]), estimate.modes[k])
             self.started = True
             self.state = 'idle'
+        if self._last_sample is not None:
+            gap = t - self._last_sample
+            self.longest_gap = max(self.longest_gap, gap)
+            limit = self.delay_limit() + self.settings.period
+            if gap > limit * (1.0 + 1e-9):
+                self._abort(t, f'stalled: no sample answered for {gap * 1e3:.1f} ms, the '
+                            f'loop tolerates {limit * 1e3:.1f} ms', self._tightest(),
+                            gap, limit)
+        self._last_sample = t
         u = np.empty(3)
         for k, servo in enumerate(self.servos):
             state = (estimate.position[k], estimate.velocity[k], estimate.current[k])
             u[k] = servo.step(t, state, float(estimate.disturbance[k]), estimate.modes[k])
         self._update_progress(t, estimate)
+        if not any(servo.open_loop for servo in self.servos):
+            self._check_path(t)
+        self.delays.sent(estimate.stamp, u)
         return u
 
+    # --- supervision --------------------------------------------------------------------------
+    def _tightest(self) -> int:
+        feedback = [s for s in self.servos if not s.seat and not s.open_loop] or self.servos
+        return min(feedback, key=lambda s: s.delay_margin).axis
+
+    def delay_limit(self) -> float:
+        """Return the longest command delay (s) the feedback loops running now tolerate."""
+        margins = [s.delay_margin for s in self.servos if not s.seat and not s.open_loop]
+        return self.settings.delay_share * min(margins) if margins else math.inf
+
+    def applied(self, stamp_ns: int, voltages) -> Optional[float]:
+        """
+        Take an applied-input record (the simulator's ``applied_voltages``).
+
+        Return the delay (s) of the command it shows (None if it matches none sent); a
+        delay beyond :meth:`delay_limit` on ``late_samples`` commands in a row aborts.
+        """
+        delay = self.delays.applied(stamp_ns, voltages)
+        if delay is None:
+            return None
+        limit = self.delay_limit()
+        self._late_streak = self._late_streak + 1 if delay > limit else 0
+        if self._late_streak >= self.settings.late_samples:
+            self._late_streak = 0
+            self._abort(self.time, f'late: commands took {delay * 1e3:.1f} ms to act '
+                        f'({self.settings.late_samples} in a row), the loop tolerates '
+                        f'{limit * 1e3:.1f} ms', self._tightest(), delay, limit)
+        return delay
+
+    def _abort(self, t: float, reason: str, axis: int = -1, error: float = 0.0,
+               limit: float = 0.0) -> None:
+        """Stop every axis without feedback and say why (a goal running is aborted)."""
+        if all(s.open_loop or s.seat for s in self.servos):
+            return  # already stopped: nothing runs that could be aborted
+        name = self.joint_names[axis] if axis >= 0 else ''
+        for servo in self.servos:
+            servo.stop_open_loop()
+        self.abort = Abort(t, reason, name, float(error), float(limit))
+        self.aborts += 1
+        self.state = 'aborted'
+        what = f'goal {self.goal} aborted' if self.goal else 'holding aborted'
+        self.message = f'{what} at {t:.3f} s: {reason}; the crane is stopped'
+        self.arrival = None
+
+    def _check_path(self, t: float) -> None:
+        if self.goal == 0 or self.state == 'aborted':
+            return
+        if self.arrival is None:
+            for k, servo in enumerate(self.servos):
+                limit = self.settings.path_tolerance[k]
+                error = float(servo.error[0])
+                if limit > 0.0 and abs(error) > limit:
+                    self._abort(t, f'{self.joint_names[k]}: path error {error * 1e3:.2f} mm, '
+                                f'path_tolerance {limit * 1e3:.2f} mm', k, error, limit)
+                    return
+            if t > self.goal_end + self.settings.goal_time:
+                self._judge_at_goal_time(t)
+            return
+        off = self._off_goal()
+        if off and not self.off_goal:
+            self.state = 'left the goal'
+        elif not off and self.off_goal:
+            self.state = 'arrived'
+        self.off_goal = off
+
+    def _goal_errors(self) -> List[Tuple[int, float, float]]:
+        """(axis, error m, tolerance m) of the axes outside their goal tolerance."""
+        out = []
+        for k, servo in enumerate(self.servos):
+            if servo.seat or servo.target is None:
+                continue
+            # the settle test's low-passed error once the plan is over (sensor noise on a
+            # still axis is not a departure), the estimate's before
+            error = (float(servo.smoothed[0]) if servo.last_time >= servo.planned_end()
+                     else float(self._estimate.position[k]) - servo.target)
+            limit = self.settings.goal_tolerance[k]
+            if abs(error) > limit:
+                out.append((k, error, limit))
+        return out
+
+    def _off_goal(self) -> str:
+        errors = self._goal_errors()
+        return '; '.join(f'{self.joint_names[k]} {e * 1e3:.2f} mm off its target '
+                         f'(goal_tolerance {limit * 1e3:.2f} mm)' for k, e, limit in errors)
+
+    def _judge_at_goal_time(self, t: float) -> None:
+        errors = self._goal_errors()
+        if not errors:
+            self.arrival = t
+            self.state = 'arrived'
+            self.message = (f'goal {self.goal} reached within goal_tolerance in '
+                            f'{t - self.goal_start:.4f} s')
+            return
+        k, error, limit = max(errors, key=lambda e: abs(e[1]) / e[2])
+        self._abort(t, f'{self.joint_names[k]}: {error * 1e3:.2f} mm off its target '
+                    f'{self.settings.goal_time:g} s after the planned end, goal_tolerance '
+                    f'{limit * 1e3:.2f} mm', k, error, limit)
+
     def _update_progress(self, t: float, estimate: Estimate) -> None:
-        if self.goal == 0 or self.arrival is not None:
+        if self.goal == 0 or self.arrival is not None or self.state == 'aborted':
             return
         settled = all(servo.settled() for servo in self.servos)
         if not settled:
@@ -258,9 +410,12 @@ class CraneController:
         target_error = tuple(
             float(estimate.position[k] - s.target) if estimate is not None and s.target
             is not None else 0.0 for k, s in enumerate(self.servos))
+        level = 'error' if self.state == 'aborted' else 'warn' if self.off_goal else 'ok'
+        message = self.message + (f'; left the goal: {self.off_goal}' if self.off_goal else '')
         return Status(self.goal, self.state, progress,
                       tuple(s.target for s in self.servos), tracking, target_error,
-                      tuple(s.mode_name() for s in self.servos), self.arrival, self.message)
+                      tuple(s.mode_name() for s in self.servos), self.arrival, message,
+                      level, self.abort)
 
     def payload_estimate(self) -> float:
         """

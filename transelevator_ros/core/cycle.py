@@ -139,6 +139,22 @@ def contact_speed(states: np.ndarray, upper) -> float:
     return float(speeds.max()) if speeds.size else 0.0
 
 
+def stops_met(states: np.ndarray, upper) -> List[Tuple[int, int, int]]:
+    """
+    Return every arrival on a stop in true states (n, 9): (axis, -1 lower / +1 upper, row).
+
+    An arrival is a row on a stop (within 1 um) after one off it; a run that starts on a
+    stop and leaves it has not met it.  A controller meets only the stops it was sent to.
+    """
+    q = states[:, 0::3]
+    top = np.asarray(upper, dtype=float)
+    lower, higher = q <= CONTACT_GAP, q >= top - CONTACT_GAP
+    on_stop = lower | higher
+    arrives = on_stop[1:] & ~on_stop[:-1]
+    rows, axes = np.nonzero(arrives)
+    return [(int(k), -1 if lower[r + 1, k] else 1, int(r + 1)) for r, k in zip(rows, axes)]
+
+
 def run_cycle(loop, spec: CycleSpec = CycleSpec(), dwell: float = 0.5,
               timeout: float = 60.0) -> List[LegResult]:
     """
@@ -161,7 +177,8 @@ def run_cycle(loop, spec: CycleSpec = CycleSpec(), dwell: float = 0.5,
         loop.submit(names, [Point(0.0, [float(t) for t in leg.targets if t is not None])])
         arrival = loop.run_until_arrived(timeout)
         if arrival is None:
-            raise RuntimeError(f'leg {leg.name!r} did not arrive in {timeout} s')
+            why = loop.controller.message if loop.controller.abort else f'in {timeout} s'
+            raise RuntimeError(f'leg {leg.name!r} did not arrive {why}')
         settle_end = loop.time
         loop.run_for(dwell)
         held = loop.record(settle_end)

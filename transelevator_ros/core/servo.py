@@ -41,10 +41,10 @@ from typing import List, NamedTuple, Optional, Tuple
 
 import numpy as np
 
-from .control_design import servo_gain, ServoTuning
+from .control_design import delay_margin, servo_gain, ServoTuning
 from .model import HELD_LOWER, HELD_UPPER, TranselevatorModel
 from .trajectory import (axis_constants, AxisReference, creep_reference, hold_reference,
-                         move_reference, ramp_reference, TrajectoryError)
+                         move_reference, ramp_reference, rise_reference, TrajectoryError)
 
 
 class ServoSettings(NamedTuple):
@@ -68,6 +68,14 @@ class ServoSettings(NamedTuple):
     :param settle_filter: s, time constant of the low-pass of the settle test (at least
         5 samples)
     :param tuning: LQR weights
+    :param path_tolerance: m per axis (x z y): the largest estimated error from the
+        reference while a goal runs; beyond it the goal is aborted (0 for none)
+    :param goal_tolerance: m per axis: the largest error from the target when the goal
+        time is up, and after the arrival (then reported, not aborted)
+    :param goal_time: s after the planned end within which the goal must be reached
+    :param delay_share: share of the smallest delay margin of the feedback loops a command
+        may take to act (measured on applied_voltages) before it counts as late
+    :param late_samples: late commands in a row that abort the goal
     """
 
     period: float = 1e-3
@@ -85,6 +93,11 @@ class ServoSettings(NamedTuple):
     settle_time: float = 0.05
     settle_filter: float = 0.01
     tuning: ServoTuning = ServoTuning()
+    path_tolerance: Tuple[float, float, float] = (0.005, 0.08, 0.03)
+    goal_tolerance: Tuple[float, float, float] = (5e-4, 5e-4, 5e-4)
+    goal_time: float = 1.0
+    delay_share: float = 0.75
+    late_samples: int = 3
 
 
 class AxisServo:
@@ -109,6 +122,7 @@ class AxisServo:
         self.error = np.zeros(3)
         self.saturated = False
         self.smoothed = np.zeros(2)  # low-passed (q - target, v) for the settle test
+        self.open_loop = False  # stopped after an abort: a constant voltage, no feedback
         self.set_model(model)
 
     # --- model --------------------------------------------------------------------------------
@@ -121,6 +135,7 @@ class AxisServo:
         self.limit = float(self.settings.voltage_limit[self.axis])
         self.u_max = self.settings.reference_fraction * self.limit
         self.hold_voltage = self.constants.resistance * self.constants.balance
+        self.delay_margin = delay_margin(model, self.axis, self.settings.period, self.gain)
         if self.plan and not self.seat and self.target is not None:
             self.go_to(self.last_time, self.target, self.stop_target)
 
@@ -133,6 +148,22 @@ class AxisServo:
         """Voltage resting on a stop: 0 V on a lower stop, hold + push on an upper one."""
         return 0.0 if side < 0 else self.hold_voltage + self.settings.seat_push
 
+    def open_loop_voltage(self) -> float:
+        """
+        Voltage of an axis stopped without feedback: its hold voltage ``R m g / km``.
+
+        0 V on the travel and the fork, the weight of the told load on the lift: the back
+        emf brakes a moving axis to rest (time constant ``m R / (km kb')``) and the lift
+        then holds its load.  No feedback, so no delay can destabilise it.
+        """
+        return self.hold_voltage
+
+    def stop_open_loop(self) -> None:
+        """Stop tracking (an aborted goal): hold a seat, else the open-loop voltage."""
+        self.plan, self.xi, self.held_count = [], 0.0, 0
+        self.error[:] = 0.0
+        self.open_loop = not self.seat
+
     def can_move(self) -> Optional[str]:
         """Return why the axis cannot be moved (its hold voltage is too high), else None."""
         if abs(self.hold_voltage) >= self.u_max:
@@ -144,6 +175,7 @@ class AxisServo:
     def start(self, t: float, position: float, mode: int) -> None:
         """Take over an axis found at ``position`` (m) in observer ``mode``."""
         self.last_time = t
+        self.open_loop = False
         if mode in (HELD_LOWER, HELD_UPPER):
             self.seat = -1 if mode == HELD_LOWER else 1
             self.target = 0.0 if self.seat < 0 else self.bound
@@ -175,7 +207,10 @@ class AxisServo:
                 self.target, self.stop_target = q, stop
                 return t
             bound = 0.0 if self.seat < 0 else self.bound
-            plan.append(ramp_reference(self.model, self.axis, t, period, bound,
+            if self.seat < 0 and self.hold_voltage:
+                plan.append(rise_reference(self.model, self.axis, t, period, bound))
+            plan.append(ramp_reference(self.model, self.axis, plan[-1].end if plan else t,
+                                       period, bound,
                                        bound - self.seat * s.stop_zone, s.creep_speed,
                                        self.u_max))
             state = plan[-1].states[-1].copy()
@@ -231,6 +266,9 @@ class AxisServo:
             self.error[:] = 0.0
             self.saturated = False
             return self.seat_voltage(self.seat)
+        if self.open_loop:
+            self.saturated = False
+            return self.open_loop_voltage()
         if self.stop_target and mode == (HELD_LOWER if self.stop_target < 0 else HELD_UPPER):
             self.held_count += 1
             if self.held_count >= self.settings.seat_samples and t >= self.planned_end():
@@ -261,7 +299,7 @@ class AxisServo:
         """
         if self.seat:
             return True
-        if self.stop_target or self.target is None or not self.plan:
+        if self.open_loop or self.stop_target or self.target is None or not self.plan:
             return False
         if self.last_time < self.plan[-1].end:
             return False
@@ -272,6 +310,8 @@ class AxisServo:
         """Say what the axis does: seated, creeping, moving or holding."""
         if self.seat:
             return 'seated on the ' + ('lower' if self.seat < 0 else 'upper') + ' stop'
+        if self.open_loop:
+            return 'stopped (open loop, load held)' if self.hold_voltage else 'stopped (0 V)'
         reference = self.plan[0] if self.plan else None
         if reference is None or self.last_time >= self.planned_end():
             return 'holding' if not self.stop_target else 'seating'
@@ -281,7 +321,7 @@ class AxisServo:
 
 def feasible(reference: AxisReference, limit: float) -> Optional[str]:
     """Return why a timed reference needs more than ``limit`` volts, else None."""
-    peak = float(np.max(np.abs(reference.voltages))) if reference.voltages.size else 0.0
+    peak = reference.peak_voltage()
     if peak > limit or not math.isfinite(peak):
         return f'needs {peak:.3g} V, more than the {limit:.3g} V the planner may use'
     return None

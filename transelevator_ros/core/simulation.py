@@ -32,6 +32,12 @@ recorded (:meth:`Simulation.drain_timeouts`) so a node can log which axis timed 
 Applied record.  Every change of the applied input vector (a command taking effect, a
 watchdog cut-off, a reset) is recorded with its step (:meth:`Simulation.drain_applied`): the
 honest record of U that a validator integrates.
+
+Lift holding brake (``lift_brake``, off by default: the paper's machine has none).  When on,
+a watchdog cut-off of the lift engages a brake that holds the lift where it is (``v = 0``;
+the current decays through the coil as ``L di/dt = -R i`` at the 0 V now applied) until the
+lift's next command releases it: a crane whose controller went silent stops with its load
+instead of sinking at about 0.33 m/s onto the lower stop.
 """
 
 import heapq
@@ -45,6 +51,9 @@ from .model import TranselevatorModel
 
 MAX_PENDING = 200_000
 """Longest command queue (entries); beyond it new commands are refused (counted)."""
+
+LIFT = 1
+"""Index of the lift axis (z), the one a holding brake can hold."""
 
 DEFAULT_VOLTAGE_LIMIT = (24.0, 24.0, 24.0)
 """V per axis: the actuators' default supply limit (a documented choice, docs/model.md)."""
@@ -129,6 +138,7 @@ class Simulation:
         self._latest_immediate = 0
         self._applied: List[Tuple[int, Tuple[float, float, float]]] = [(0, (0.0, 0.0, 0.0))]
         self._timeouts: List[Timeout] = []
+        self.lift_brake = False
 
     # --- configuration -------------------------------------------------------------------
     @property
@@ -309,6 +319,8 @@ class Simulation:
             self._apply_due()
             boundary = self._next_event(target)
             states = self.discrete.advance(self.x, self.u, boundary - self.step)
+            if self.lift_brake and self.timed_out[LIFT]:
+                states = self._braked(states)
             while j < len(keep) and keep[j] <= boundary:
                 kept[j] = states[keep[j] - self.step - 1]
                 j += 1
@@ -316,6 +328,27 @@ class Simulation:
             self.step = boundary
         self._apply_due()
         return kept
+
+    # --- lift holding brake ---------------------------------------------------------------
+    def set_lift_brake(self, on: bool) -> None:
+        """Fit (or remove) the lift's holding brake: engaged after a watchdog cut-off."""
+        self.lift_brake = bool(on)
+
+    @property
+    def brake_engaged(self) -> bool:
+        """Whether the lift's brake holds it now."""
+        return self.lift_brake and self.timed_out[LIFT]
+
+    def _braked(self, states: np.ndarray) -> np.ndarray:
+        """Return the states of a chunk with the lift held by its brake (from ``self.x`` on)."""
+        axis = self.model.params.axes[LIFT]
+        n = states.shape[0]
+        decay = np.exp(-axis.resistance / axis.inductance * self.dt * np.arange(1, n + 1))
+        states = np.array(states)
+        states[:, 3 * LIFT] = self.x[3 * LIFT]
+        states[:, 3 * LIFT + 1] = 0.0
+        states[:, 3 * LIFT + 2] = self.x[3 * LIFT + 2] * decay
+        return states
 
     def modes(self):
         """Per-axis mode of the current state (FREE, HELD_LOWER, HELD_UPPER)."""

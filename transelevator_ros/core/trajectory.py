@@ -30,9 +30,7 @@ the sample (zero-order hold).  Three kinds, each consistent with eqs. 40-48 of o
   that feedback keeps some authority; with the full limit it is the minimum-time bound.
 - :func:`creep_reference`: constant low speed ``v_c`` (``i = i_b``, ``U = R i_b + kb' v``),
   used next to an end stop.
-- :func:`hermite_reference`: cubic Hermite segments through timed points, the model
-  inverted for the current and voltage: ``i = m (a + g) / km``,
-  ``U = R i + L di/dt + kb' v`` (eqs. 40-48 solved for U, ``kb' = kb thmax/qmax``).
+- timed points: :mod:`~transelevator_ros.core.timed_reference` (cubic Hermite, lazy).
 """
 
 import math
@@ -224,6 +222,10 @@ class AxisReference:
         k = int(math.floor((t - self.start) / self.period + 0.5))
         return min(max(k, 0), len(self.states) - 1)
 
+    def peak_voltage(self) -> float:
+        """Return the largest |U| (V) of the sampled feed-forward."""
+        return float(np.max(np.abs(self.voltages))) if self.voltages.size else 0.0
+
     def at(self, t: float) -> Tuple[np.ndarray, float, bool]:
         """Return (state (3,), feed-forward V, finished) at time ``t``."""
         k = self.index(t)
@@ -349,6 +351,25 @@ def ramp_reference(model, axis: int, start: float, period: float, q0: float, q1:
     return AxisReference(start, period, states, voltages, float(voltages[-1]), 'creep')
 
 
+def rise_reference(model, axis: int, start: float, period: float,
+                   q: float) -> AxisReference:
+    """
+    On a lower stop at 0 V: the hold voltage applied, the current rising to the balance.
+
+    ``L di/dt = R (i_b - i)`` at rest (the stop takes what the motor does not hold yet), so
+    ``i = i_b (1 - exp(-t R / L))``; five electrical time constants, at least 3 samples.  A
+    lift leaving its lower stop starts the ramp with its weight held, instead of a
+    feedback kick of the current error that throws it off the stop and back onto it.
+    """
+    c = axis_constants(model, axis)
+    tau = c.inductance / c.resistance
+    n = max(3, int(math.ceil(5.0 * tau / period))) + 1
+    current = c.balance * (1.0 - np.exp(-np.arange(n) * period / tau))
+    states = np.column_stack((np.full(n, q), np.zeros(n), current))
+    hold = c.resistance * c.balance
+    return AxisReference(start, period, states, np.full(n, hold), hold, 'creep')
+
+
 def creep_reference(model, axis: int, start: float, period: float, q0: float, q1: float,
                     speed: float) -> AxisReference:
     """Constant-speed ``|v| = speed`` from ``q0`` to ``q1`` (steady motion, eqs. 40-48)."""
@@ -361,37 +382,3 @@ def creep_reference(model, axis: int, start: float, period: float, q0: float, q1
     states = np.column_stack((q, np.full(n, velocity), np.full(n, c.balance)))
     voltages = np.full(n, c.steady_voltage(velocity))
     return AxisReference(start, period, states, voltages, c.steady_voltage(velocity), 'creep')
-
-
-def hermite_reference(model, axis: int, start: float, period: float, times, positions,
-                      velocities) -> AxisReference:
-    """
-    Cubic Hermite reference through timed points, model-inverted for current and voltage.
-
-    ``times[0]`` is 0 (the current state), positions and velocities per point (m, m/s).
-    :raises TrajectoryError: times not strictly increasing
-    """
-    c = axis_constants(model, axis)
-    times = np.asarray(times, dtype=float)
-    if times.size < 2 or np.any(np.diff(times) <= 0.0):
-        raise TrajectoryError('trajectory times must be strictly increasing')
-    n = int(math.ceil(times[-1] / period - 1e-9)) + 1
-    t = np.minimum(np.arange(n) * period, times[-1])
-    segment = np.clip(np.searchsorted(times, t, side='right') - 1, 0, times.size - 2)
-    h = times[segment + 1] - times[segment]
-    s = (t - times[segment]) / h
-    p0, p1 = np.asarray(positions)[segment], np.asarray(positions)[segment + 1]
-    m0, m1 = np.asarray(velocities)[segment] * h, np.asarray(velocities)[segment + 1] * h
-    # Hermite basis and its derivatives in s; d/dt = (1/h) d/ds
-    q = ((2 * s**3 - 3 * s**2 + 1) * p0 + (s**3 - 2 * s**2 + s) * m0
-         + (-2 * s**3 + 3 * s**2) * p1 + (s**3 - s**2) * m1)
-    v = ((6 * s**2 - 6 * s) * p0 + (3 * s**2 - 4 * s + 1) * m0
-         + (-6 * s**2 + 6 * s) * p1 + (3 * s**2 - 2 * s) * m1) / h
-    a = ((12 * s - 6) * p0 + (6 * s - 4) * m0 + (-12 * s + 6) * p1 + (6 * s - 2) * m1) / h**2
-    jerk = (12 * p0 + 6 * m0 - 12 * p1 + 6 * m1) / h**3
-    current = c.mass * (a + c.gravity) / c.km
-    voltage = c.resistance * current + c.inductance * c.mass * jerk / c.km + c.emf * v
-    final = [float(positions[-1]), float(velocities[-1]), c.balance]
-    states = np.column_stack((q, v, current))
-    states[-1] = final
-    return AxisReference(start, period, states, voltage, c.steady_voltage(final[1]), 'timed')

@@ -21,18 +21,25 @@ the crane is answered with one ``voltage_cmd`` (std_msgs/Float64MultiArray [U1, 
 which is also the turn-taking of the simulator's lockstep mode.  The estimate comes from an
 in-process :class:`~transelevator_ros.core.observer.CraneObserver` (``observer: internal``,
 published on ``estimated_joint_states``) or from an observer_node (``observer: external``).
-Progress, errors and refusals go to ``/diagnostics``.  docs/controller.md.
+Progress, errors and refusals go to ``/diagnostics``; the goal's state (accepted, arrived,
+left the goal, aborted with the axis, the error and the limit) also goes to ``goal_status``
+(diagnostic_msgs/DiagnosticStatus, the same entry, at every change, transient local).  The
+samples are taken newest first (KEEP_LAST 1): a late loop skips what it missed; the applied
+record says how late each command acted, and a loop too late or stalled for its gains stops
+the crane (docs/controller.md).
 """
 
 import sys
 import time
 from typing import List
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
@@ -40,14 +47,16 @@ from trajectory_msgs.msg import JointTrajectory
 from .controller_report import estimate_of, goal_status, points_of
 from .crane_config import (crane_model, crane_table, crane_values, declare, reject_or_accept,
                            SimFollower)
-from .observer_node import EstimatorPipeline, joint_state_of, observer_table
-from .qos import command_qos, output_qos
+from .observer_node import (axis_values, EstimatorPipeline, joint_state_of, observer_table,
+                            sample_qos, stamp_ns)
+from .qos import applied_qos, command_qos, output_qos
 from .sim_parameters import Declaration, StartupError
 from .spinning import run
 from ..core.controller import CraneController, GoalError
 from ..core.observer import Estimate
 from ..core.params import ParameterError
 from ..core.servo import ServoSettings
+from ..core.timed_reference import MAX_TIMED_POINTS
 
 CONTROLLER_NODE_NAME = 'transelevator_controller'
 
@@ -82,6 +91,18 @@ def controller_table() -> List[Declaration]:
         entry('settle_velocity', s.settle_velocity, '|v| of a settled axis [m/s]'),
         entry('settle_time', s.settle_time, 'time every axis stays settled before a goal '
               'counts as reached [s]'),
+        entry('path_tolerance', list(s.path_tolerance), 'x z y: largest estimated error from '
+              'the reference while a goal runs; beyond it the goal is aborted and the crane '
+              'stopped (0: not checked) [m]'),
+        entry('goal_tolerance', list(s.goal_tolerance), 'x z y: largest error from the '
+              'target goal_time after the planned end (beyond: aborted) and after the '
+              'arrival (beyond: reported) [m]'),
+        entry('goal_time', s.goal_time, 'time after the planned end within which a goal '
+              'must be reached [s]'),
+        entry('delay_share', s.delay_share, 'share of the delay margin of the feedback '
+              'loops a command may take to act (applied_voltages) before it is late'),
+        entry('late_samples', s.late_samples, 'late commands in a row (or one gap between '
+              'answered samples as long) that abort the goal and stop the crane'),
     ]
 
 
@@ -111,14 +132,23 @@ class TranselevatorController(Node):
         self.rejected = 0
         self.last_rejection = ''
         self._reported_arrival = None
+        self._reported_state = None
+        self._goal_status = self.create_publisher(
+            DiagnosticStatus, 'goal_status',
+            QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL))
         if self._mode == 'internal':
-            self.pipeline = EstimatorPipeline(self, self._on_estimate)
+            self.pipeline = EstimatorPipeline(self, self._on_estimate, self._on_applied,
+                                              newest=True)
             self._estimates = self.create_publisher(JointState, 'estimated_joint_states',
                                                     output_qos())
         else:
             self.pipeline = None
             self._estimate_sub = self.create_subscription(
-                JointState, 'estimated_joint_states', self._on_external, output_qos().depth)
+                JointState, 'estimated_joint_states', self._on_external, sample_qos())
+            self._applied_sub = self.create_subscription(
+                Vector3Stamped, 'applied_voltages', lambda m: self._on_applied(
+                    stamp_ns(m.header.stamp), axis_values(m)), applied_qos())
         self._goals = self.create_subscription(JointTrajectory, 'joint_trajectory',
                                                self._on_goal, 10)
         self.add_on_set_parameters_callback(self._on_set)
@@ -137,7 +167,13 @@ class TranselevatorController(Node):
         get = self.get_parameter
         own = {name: float(get(name).value) for name in (
             'reference_fraction', 'margin', 'stop_zone', 'creep_speed', 'settle_position',
-            'settle_velocity', 'settle_time')}
+            'settle_velocity', 'settle_time', 'goal_time', 'delay_share')}
+        for name in ('path_tolerance', 'goal_tolerance'):
+            values3 = [float(v) for v in get(name).value]
+            if len(values3) != 3 or not all(v >= 0.0 for v in values3):
+                raise StartupError(f'{name} must be 3 values >= 0 m (x z y), got {values3}')
+            own[name] = tuple(values3)
+        own['late_samples'] = max(1, int(get('late_samples').value))
         return ServoSettings()._replace(period=1.0 / float(values['publish_rate']),
                                         voltage_limit=tuple(float(v) for v in
                                                             values['voltage_limit']), **own)
@@ -182,6 +218,23 @@ class TranselevatorController(Node):
                 raise
             return  # shutting down: the publishers' context is gone
         self._report_if_arrived()
+        self._report_if_changed()
+
+    def _on_applied(self, stamp: int, voltages) -> None:
+        self.controller.applied(stamp, voltages)
+        self._report_if_changed()
+
+    def _report_if_changed(self) -> None:
+        """Publish the goal's status at once when its state changed (an abort, say)."""
+        c = self.controller
+        key = (c.goal, c.state, c.abort, bool(c.off_goal))
+        if key != self._reported_state:
+            self._reported_state = key
+            if c.state == 'aborted':
+                self.get_logger().error(c.message)
+            elif c.off_goal:
+                self.get_logger().warning(c.status().message)
+            self._report()
 
     def _on_external(self, message: JointState) -> None:
         if self.follower is not None and not self.follower.synced:
@@ -209,9 +262,12 @@ class TranselevatorController(Node):
     # --- goals ---------------------------------------------------------------------------
     def _on_goal(self, message: JointTrajectory) -> None:
         try:
+            if len(message.points) > MAX_TIMED_POINTS:  # refused before any per-point work
+                raise GoalError(f'the trajectory has {len(message.points)} points: at most '
+                                f'{MAX_TIMED_POINTS} are taken')
             end = self.controller.submit(self.controller.time, list(message.joint_names),
                                          points_of(message))
-        except GoalError as exc:
+        except (GoalError, ValueError, ArithmeticError) as exc:
             self.rejected += 1
             self.last_rejection = str(exc)
             self.get_logger().warning(f'goal refused, nothing moves: {exc}')
@@ -233,6 +289,7 @@ class TranselevatorController(Node):
         message.header.stamp = self.get_clock().now().to_msg()
         message.status = goal_status(self)
         self._diagnostics.publish(message)
+        self._goal_status.publish(message.status[0])
 
 
 def usage() -> str:

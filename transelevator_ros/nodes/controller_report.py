@@ -26,6 +26,9 @@ from ..core.model import FREE, HELD_LOWER, HELD_UPPER
 from ..core.observer import Estimate
 
 GOAL_STATUS = 'goal'
+
+LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
+          'error': DiagnosticStatus.ERROR}
 """Suffix of the controller's goal status name: ``<node>: goal``."""
 
 
@@ -69,11 +72,13 @@ def goal_status(node) -> List[DiagnosticStatus]:
     name = node.get_fully_qualified_name()
     status = controller.status()
     goal = DiagnosticStatus(name=f'{name}: {GOAL_STATUS}', hardware_id=name)
-    goal.level = DiagnosticStatus.OK
+    goal.level = LEVELS[status.level]
     goal.message = status.message or status.state
     if node.last_rejection and node.rejected and 'refused' not in goal.message:
-        goal.level = DiagnosticStatus.WARN
+        goal.level = max(goal.level, DiagnosticStatus.WARN)
         goal.message = f'{goal.message}; last goal refused: {node.last_rejection}'
+    abort = status.abort
+    delays = controller.delays
     estimate = controller.estimate
     values = {
         'goal': str(status.goal),
@@ -96,6 +101,19 @@ def goal_status(node) -> List[DiagnosticStatus]:
         'commands sent': str(node.commands),
         'goals refused': str(node.rejected),
         'last refusal': node.last_rejection,
+        'aborts': str(controller.aborts),
+        'abort reason': '' if abort is None else abort.reason,
+        'abort axis': '' if abort is None else abort.axis,
+        'abort error': '' if abort is None else f'{abort.error:.6g}',
+        'abort limit': '' if abort is None else f'{abort.limit:.6g}',
+        'abort time [s]': '' if abort is None else f'{abort.time:.6f}',
+        'command delay last / mean / worst [ms]': (
+            '' if delays.last is None else
+            f'{delays.last * 1e3:.2f} {delays.mean() * 1e3:.2f} {delays.worst * 1e3:.2f}'),
+        'delay limit [ms]': f'{controller.delay_limit() * 1e3:.2f}',
+        'delay margins x z y [ms]': ' '.join(f'{s.delay_margin * 1e3:.2f}'
+                                             for s in controller.servos),
+        'longest sample gap [ms]': f'{controller.longest_gap * 1e3:.2f}',
     }
     if node.pipeline is not None:
         values.update(node.pipeline.status_values())

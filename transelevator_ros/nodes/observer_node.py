@@ -22,7 +22,7 @@ motor force km i, N), stamped with the sample's simulated time.  docs/controller
 """
 
 import sys
-from typing import Callable, List
+from typing import Callable, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped
@@ -30,7 +30,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from .crane_config import (crane_model, crane_table, crane_values, declare, reject_or_accept,
@@ -47,6 +47,21 @@ from ..core.settings import SIM_NODE_NAME
 OBSERVER_NODE_NAME = 'transelevator_observer'
 
 MODE_NAMES = {FREE: 'free', HELD_LOWER: 'held at lower stop'}
+
+SAMPLE_DEPTH = 1
+"""History of the sample subscriptions of a loop (pot_voltages, estimated_joint_states)."""
+
+
+def sample_qos() -> QoSProfile:
+    """
+    Return the QoS of a loop's sample input: reliable, KEEP_LAST :data:`SAMPLE_DEPTH`.
+
+    Reliable matches the simulator's reliable offer and keeps lockstep's one outstanding
+    sample; KEEP_LAST 1 hands the callback the newest sample, so a late loop skips the
+    samples it missed instead of answering them in order (a backlog is answered late).
+    """
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SAMPLE_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE)
 
 
 def _setting(name, default, description, read_only=False) -> Declaration:
@@ -90,11 +105,17 @@ class EstimatorPipeline:
 
     :param node: the node owning the subscriptions; its parameters are the crane's
     :param on_estimate: called with each new estimate and the sample's stamp message
+    :param on_applied: called with each applied-input record (stamp ns, x z y volts)
+    :param newest: take only the newest sample (a control loop: :func:`sample_qos`); else
+        every sample in order (an estimator publishing every sample, observer_node)
     """
 
-    def __init__(self, node: Node, on_estimate: Callable[[Estimate, object], None]):
+    def __init__(self, node: Node, on_estimate: Callable[[Estimate, object], None],
+                 on_applied: Optional[Callable[[int, tuple], None]] = None,
+                 newest: bool = False):
         self.node = node
         self.on_estimate = on_estimate
+        self.on_applied = on_applied
         self.observer = None
         self.samples = 0
         self.waited = 0
@@ -106,10 +127,12 @@ class EstimatorPipeline:
         # applied first: when both are ready, the executor takes the input record first
         self._applied = node.create_subscription(Vector3Stamped, 'applied_voltages',
                                                  self._on_applied, applied_qos())
-        # a deep queue: samples and input records are then taken in the order the simulator
-        # sent them (a shallow one would let a newer sample overtake the inputs before it)
+        # a loop takes the newest sample only (KEEP_LAST, depth SAMPLE_DEPTH): it answers the
+        # crane as it is, never a backlog of old samples; the input records (deep, reliable)
+        # may then arrive after a newer sample, which the observer's replay puts back in
+        # stamp order.  An estimator takes every sample, in the order the simulator sent them
         self._pots = node.create_subscription(
-            Vector3Stamped, 'pot_voltages', self._on_pot,
+            Vector3Stamped, 'pot_voltages', self._on_pot, sample_qos() if newest else
             QoSProfile(depth=output_qos().depth, reliability=ReliabilityPolicy.RELIABLE))
 
     def tuning(self) -> ObserverTuning:
@@ -136,6 +159,8 @@ class EstimatorPipeline:
 
     def _on_applied(self, message: Vector3Stamped) -> None:
         self.observer.add_input(stamp_ns(message.header.stamp), axis_values(message))
+        if self.on_applied is not None:
+            self.on_applied(stamp_ns(message.header.stamp), axis_values(message))
 
     def _on_pot(self, message: Vector3Stamped) -> None:
         if not self.ready():

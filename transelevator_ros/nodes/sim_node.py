@@ -50,7 +50,7 @@ from .qos import command_qos, schedule_qos
 from .sim_diagnostics import CommandCounters, diagnostics
 from .sim_outputs import SampleOutputs, vector_values
 from .sim_parameters import (Built, current_values, declare_all, help_text,
-                             integers_as_doubles, StartupError, validate)
+                             integers_as_doubles, LIFT_BRAKE, StartupError, validate)
 from .sim_visuals import SimVisuals
 from .spinning import EXECUTORS, run
 from ..core.pacing import Pacer, PublishGrid
@@ -111,6 +111,7 @@ class TranselevatorSimulator(Node):
         self._max_lag_steps = max(1, round(values['max_lag'] * self._physics_rate))
         self.core = Simulation(built.model, self._physics_rate, built.position,
                                float(values['command_timeout']), built.limits)
+        self.core.set_lift_brake(bool(self.get_parameter(LIFT_BRAKE).value))
         self.sensor = PotSensor(built.model, float(values['sensor_noise_std']),
                                 int(values['adc_bits']), int(values['seed']))
         self.grid = PublishGrid(self._physics_rate, float(values['publish_rate']))
@@ -244,6 +245,8 @@ class TranselevatorSimulator(Node):
         self._max_lag_steps = max(1, round(values['max_lag'] * self._physics_rate))
         if 'command_timeout' in names:
             self.core.set_command_timeout(float(values['command_timeout']))
+        if LIFT_BRAKE in names:
+            self.core.set_lift_brake(bool(self.get_parameter(LIFT_BRAKE).value))
         if names & {'publish_rate', 'real_time_factor'}:
             self._catch_up_now()
             if 'publish_rate' in names:

@@ -102,7 +102,21 @@ def parameter_table() -> List[Declaration]:
             setting.description, setting.unit, name in READ_ONLY_SETTINGS,
             setting.lower if scalar else None, setting.upper if scalar else None, integer,
             CONSTRAINTS.get(name, ''))))
+    table.extend(brake_table())
     return table
+
+
+# --- lift holding brake (docs/sim_node.md, "Lift holding brake") --------------------------
+LIFT_BRAKE = 'lift_brake'
+"""Parameter: the lift's holding brake, engaged at 0 V after a watchdog cut-off."""
+
+
+def brake_table() -> List[Declaration]:
+    """Return the brake's declaration (a block of its own, read at start and run time)."""
+    return [Declaration(LIFT_BRAKE, False, _describe(
+        'a holding brake on the lift: engaged when the watchdog cuts the lift to 0 V (it '
+        'then stays where it is instead of sinking), released by its next command; off: '
+        "the paper's machine", ''))]
 
 
 def _kind(value) -> str:

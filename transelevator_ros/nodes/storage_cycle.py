@@ -184,6 +184,8 @@ class CycleDriver(Node):
         def done():
             if int(self.goal.get('goals refused', '0') or 0) > refused:
                 raise CycleError(f'goal refused: {self.goal.get("last refusal")}')
+            if self.goal.get('goal') == str(number) and self.goal.get('state') == 'aborted':
+                raise CycleError(f'goal aborted: {self.goal.get("abort reason")}')
             return (self.goal.get('goal') == str(number)
                     and self.goal.get('state') == 'arrived')
         self.spin_until(done, f'goal {number}')
