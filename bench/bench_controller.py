@@ -117,11 +117,11 @@ def delayed_cycle(rate: float, steps: int, payload: float, guarded: bool = True)
     return outcome, [v for v in met if v > SLAMMED], loop
 
 
-def delays(payload: float) -> None:
+def delays(payload: float, rates=(100.0, 250.0, 500.0, 1000.0)) -> None:
     """Section 5: the largest command delay per rate, and what happens beyond it."""
     print(f'  command delay, in process, {NOISE * 1e3:g} mV: rate, delay margins x z y and '
           'the delay limit (0 kg), the largest delay that completes, one step beyond')
-    for rate in (100.0, 250.0, 500.0, 1000.0):
+    for rate in rates:
         steps, last = 0, None
         while True:
             outcome, met, loop = delayed_cycle(rate, steps, payload)
@@ -253,11 +253,11 @@ def main() -> int:
     parser.add_argument('--skip-ros', action='store_true', help='only the in-process part')
     parser.add_argument('--skip-process', action='store_true', help='skip the in-process part')
     parser.add_argument('--paced-only', action='store_true', help='over DDS: only paced runs')
-    parser.add_argument('--delays', action='store_true', help='only section 5: the largest '
-                        'command delay per rate (in process)')
+    parser.add_argument('--delays', type=float, nargs='*', help='only section 5 at these '
+                        'rates (Hz; none: 100 250 500 1000): the largest command delay')
     options = parser.parse_args()
-    if options.delays:
-        delays(options.payload)
+    if options.delays is not None:
+        delays(options.payload, options.delays or (100.0, 250.0, 500.0, 1000.0))
         return 0
     print(f'storage cycle (shelf at x 0.30 m, z 0.20 m, fork 0.20 m, lift 0.03 m, '
           f'{options.payload:g} kg), bound = minimum_time of core.min_time per leg')

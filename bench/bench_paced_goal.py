@@ -43,7 +43,7 @@ UPPER = (0.45, 0.29, 0.23)
 LONGEST = 45.0
 
 
-def one_run(rate: float):
+def one_run(rate: float, sim_args=()):
     """Run the goal once at ``rate``; return a dict of what happened."""
     import rclpy
     from rclpy.context import Context
@@ -56,7 +56,9 @@ def one_run(rate: float):
 
     from transelevator_ros.nodes.qos import lossless_qos
 
-    sim = start_node('sim_node', ('-p', f'publish_rate:={rate}'), ('--executor', 'events'))
+    extra = [arg for setting in sim_args for arg in ('-p', setting)]
+    sim = start_node('sim_node', ('-p', f'publish_rate:={rate}', *extra),
+                     ('--executor', 'events'))
     observer = start_node('observer_node')
     controller = start_node('controller_node')
     context = Context()
@@ -120,15 +122,18 @@ def main() -> int:
     parser.add_argument('--rates', type=float, nargs='+', default=[1000.0, 250.0])
     parser.add_argument('--runs', type=int, default=5)
     parser.add_argument('--busy', type=int, default=2, help='busy loops run beside it')
+    parser.add_argument('--sim', nargs='*', default=[], metavar='NAME:=VALUE',
+                        help='more sim_node parameters, e.g. lift_brake:=true')
     options = parser.parse_args()
     domain = isolate()
     loops = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
              for _ in range(options.busy)]
     try:
-        print(f'goal {GOAL} m from home, paced, {options.busy} busy loops, domain {domain}')
+        print(f'goal {GOAL} m from home, paced, {options.busy} busy loops, domain {domain}, '
+              f'sim_node {" ".join(options.sim) or "defaults"}')
         for rate in options.rates:
             for run in range(1, options.runs + 1):
-                result = one_run(rate)
+                result = one_run(rate, options.sim)
                 final = result.get('final')
                 shown = '-' if final is None else ' '.join(f'{q:.4f}' for q in final)
                 met = ', '.join(f'{a} {side} at {v:.3f} m/s' for a, side, v in

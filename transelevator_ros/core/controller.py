@@ -122,6 +122,7 @@ class CraneController:
         self.delays = DelayWatch()
         self._late_streak = 0
         self._last_sample: Optional[float] = None
+        self._planned: Optional[Tuple[float, bool]] = None  # (plan time, crane quiet before)
         self.longest_gap = 0.0
 
     @property
@@ -199,6 +200,7 @@ class CraneController:
                                 f'{MAX_TIMED_DURATION:g} s are taken')
         if not self.started:
             raise GoalError('no estimate of the crane yet (is the simulator publishing?)')
+        quiet = all(servo.seat or servo.open_loop for servo in self.servos)
         if any(servo.open_loop for servo in self.servos):
             self._restart(t)
         for axis in axes:
@@ -216,6 +218,7 @@ class CraneController:
         self.goal_start, self.goal_end = t, end
         self.arrival, self._settled_since = None, None
         self.abort, self.off_goal, self._late_streak = None, '', 0
+        self._planned = (t, quiet)
         self.state = 'moving'
         self.message = f'goal {self.goal} accepted'
         return end
@@ -268,11 +271,16 @@ class CraneController:
                 servo.start(t, float(estimate.position[k]), estimate.modes[k])
             self.started = True
             self.state = 'idle'
+        quiet = all(s.seat or s.open_loop for s in self.servos)
+        if self._planned is not None:
+            quiet = self._planned[1]
+            self._shift_plan(t - self._planned[0] - self.settings.period)
+            self._planned = None
         if self._last_sample is not None:
             gap = t - self._last_sample
             self.longest_gap = max(self.longest_gap, gap)
             limit = self.delay_limit() + self.settings.period
-            if gap > limit * (1.0 + 1e-9):
+            if gap > limit * (1.0 + 1e-9) and not quiet:
                 self._abort(t, f'stalled: no sample answered for {gap * 1e3:.1f} ms, the '
                             f'loop tolerates {limit * 1e3:.1f} ms', self._tightest(),
                             gap, limit)
@@ -286,6 +294,23 @@ class CraneController:
             self._check_path(t)
         self.delays.sent(estimate.stamp, u)
         return u
+
+    def _shift_plan(self, late: float) -> None:
+        """
+        Start a new goal's plan ``late`` s later (the first sample after it came late).
+
+        Planning takes time (about a second of CPU for three minimum-time moves on a loaded
+        machine): a plan made at the latest sample would otherwise be entered that far
+        into its course.  The crane was seated or stopped meanwhile (a goal accepted while
+        it was in feedback counts the gap as a stall below).
+        """
+        if late <= 0.5 * self.settings.period:
+            return
+        for servo in self.servos:
+            for reference in servo.plan:
+                reference.start += late
+        self.goal_start += late
+        self.goal_end += late
 
     # --- supervision --------------------------------------------------------------------------
     def _tightest(self) -> int:

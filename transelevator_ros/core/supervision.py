@@ -59,6 +59,10 @@ class DelayWatch:
             return  # the same input again: the simulator records no change for it
         self._sent.append((int(sample_ns), values))
 
+    def forget(self) -> None:
+        """Forget the commands sent (a command sent again without a sample: not a delay)."""
+        self._sent.clear()
+
     def applied(self, stamp_ns: int, voltages: Sequence[float]) -> Optional[float]:
         """Return the delay (s) of the command an applied record shows, or None (no match)."""
         values = tuple(float(v) for v in voltages)

@@ -255,6 +255,7 @@ class TranselevatorController(Node):
     def _tick(self) -> None:
         if (time.monotonic() - self._last_sample_wall > KICK_AFTER
                 and self._command.get_subscription_count() > 0):
+            self.controller.delays.forget()  # its record (after a watchdog cut) is no delay
             self._send(self._last_u)
             self._last_sample_wall = time.monotonic()
         self._report()
