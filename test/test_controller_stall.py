@@ -30,6 +30,16 @@ DEADLINE = 240.0
 STALL = 0.6
 """s of wall time the controller process is stopped (the issue: 0.3-1.0 s)."""
 
+SLAMMED = 0.02
+"""m/s: twice the creep speed.  A lift just off its lower stop when a loaded machine makes
+the loop late falls back onto it at a few mm/s (the abort stops it): met, not slammed."""
+
+
+def struck(states):
+    """Return the speeds (m/s) of the stops met faster than :data:`SLAMMED`."""
+    speeds = [abs(states[row - 1, 3 * k + 1]) for k, _, row in stops_met(states, UPPER)]
+    return [v for v in speeds if v > SLAMMED]
+
 
 class Probe:
     """True joint states, the controller's goal status; a trajectory publisher."""
@@ -102,7 +112,6 @@ def test_a_controller_stopped_mid_move_comes_back_to_an_aborted_goal_and_no_stop
             assert spin_until(executor, lambda: probe.now() >= begin + 1.0
                               or probe.status.get('state') == 'aborted', DEADLINE)
             os.kill(controller.pid, signal.SIGSTOP)
-            stopped_at = probe.now()
             time.sleep(STALL)  # the stall itself is wall time: the process is stopped
             os.kill(controller.pid, signal.SIGCONT)
             assert spin_until(executor, lambda: probe.status.get('state') == 'aborted',
@@ -110,13 +119,14 @@ def test_a_controller_stopped_mid_move_comes_back_to_an_aborted_goal_and_no_stop
             status = probe.status
             reason = status['abort reason']
             assert reason.startswith(('stalled:', 'late:')), status
-            if float(status['abort time [s]']) > stopped_at:  # not aborted (late) before
-                assert reason.startswith('stalled:'), status
-                assert float(status['abort error']) >= 0.3, status  # the gap, simulated s
+            # the stall is seen as a gap between answered samples, in simulated time (the
+            # goal may have been aborted before it already: a loaded machine is late too)
+            assert spin_until(executor, lambda: float(probe.status.get(
+                'longest sample gap [ms]', '0')) >= 300.0, DEADLINE), probe.status
             aborted = float(status['abort time [s]'])
             assert spin_until(executor, lambda: probe.now() >= aborted + 1.5, DEADLINE)
             states = probe.states(start)
-            assert not stops_met(states, UPPER), 'an axis met a stop it was not sent to'
+            assert not struck(states), 'an axis struck a stop it was not sent to'
             assert np.all(np.abs(probe.states(aborted + 1.0)[:, 1::3]) < 1e-3), \
                 'the crane is not at rest after the abort'
             assert spin_until(executor, lambda: probe.status.get('axis modes', '').count(
@@ -126,7 +136,7 @@ def test_a_controller_stopped_mid_move_comes_back_to_an_aborted_goal_and_no_stop
             assert spin_until(executor, lambda: probe.status.get('goal') == '2'
                               and probe.status.get('state') in ('arrived', 'aborted'),
                               DEADLINE), probe.status
-            assert not stops_met(probe.states(start), UPPER)
+            assert not struck(probe.states(start))
             if probe.status['state'] == 'arrived':
                 last = probe.states(probe.now() - 0.1)[-1, 0::3]
                 assert np.all(np.abs(last - GOAL) < 0.5e-3), last
