@@ -62,7 +62,7 @@ def one_run(rate: float, sim_args=()):
     observer = start_node('observer_node')
     controller = start_node('controller_node')
     context = Context()
-    rclpy.init(context=context)
+    rclpy.init(args=[], context=context)  # not sys.argv: --sim values are no ROS arguments
     rows, status = [], {}
     try:
         node = Node('paced_goal_probe', context=context)
