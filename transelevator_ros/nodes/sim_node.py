@@ -53,7 +53,7 @@ from .sim_faults import SimFaults
 from .sim_guards import refuse_a_twin, sized_callback, warn_beyond_lookahead
 from .sim_outputs import SampleOutputs, vector_values
 from .sim_parameters import (Built, current_values, declare_all, help_text,
-                             integers_as_doubles, StartupError, validate)
+                             integers_as_doubles, LIFT_BRAKE, StartupError, validate)
 from .sim_visuals import SimVisuals
 from .spinning import EXECUTORS, run
 from ..core.kernel_loader import on_kernel_note
@@ -120,6 +120,7 @@ class TranselevatorSimulator(Node):
         self.core_wait = CommandWait(float(values['stall_warning']))
         self.twins_reported = ''
         self.ack_wait_logged = None
+        self.core.set_lift_brake(bool(self.get_parameter(LIFT_BRAKE).value))
         self.sensor = PotSensor(built.model, float(values['sensor_noise_std']),
                                 int(values['adc_bits']), int(values['seed']))
         self.faults = SimFaults(self.core, self.sensor)
@@ -148,10 +149,8 @@ class TranselevatorSimulator(Node):
             Vector3Stamped, 'voltage_cmd_stamped', self._locked(sized_callback(
                 self, Vector3Stamped, 'voltage_cmd_stamped', self._on_stamped_command)),
             schedule_qos(reliability), raw=True))
-        self._reset_service = self.create_service(Trigger, 'reset',
-                                                  self._locked(self._on_reset))
-        self._pause_service = self.create_service(SetBool, 'pause',
-                                                  self._locked(self._on_pause))
+        self._reset_service = self.create_service(Trigger, 'reset', self._locked(self._on_reset))
+        self._pause_service = self.create_service(SetBool, 'pause', self._locked(self._on_pause))
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._tick_timer = None
@@ -266,6 +265,8 @@ class TranselevatorSimulator(Node):
         self.core_wait.limit = float(values['stall_warning'])
         if 'command_timeout' in names:
             self.core.set_command_timeout(float(values['command_timeout']))
+        if LIFT_BRAKE in names:
+            self.core.set_lift_brake(bool(self.get_parameter(LIFT_BRAKE).value))
         if names & {'publish_rate', 'real_time_factor'}:
             self._catch_up_now()
             if 'publish_rate' in names:
