@@ -117,6 +117,18 @@ def compiled_kernel(load: bool = True):
     return _KERNEL.get('run_axis')
 
 
+def wait_for_kernel() -> None:
+    """
+    Wait until the kernel a run would take is loaded (at once if loaded, failed or unused).
+
+    A paced clock is anchored after it: the first run of a process would otherwise wait for
+    the load (about a second, or a compile of 10-15 s after an install) on simulated time
+    already due, and drop it as a slip.
+    """
+    if kernel_expected():
+        compiled_kernel()
+
+
 def _warm_up(axis_kernel) -> None:
     """Call the kernel once with the argument types of a run (compiles or loads it)."""
     from .stop_events import N_PARAMETERS

@@ -50,6 +50,7 @@ from .sim_node import BATCH, FAST_TICK_PERIOD, MAX_TIMER_RATE, TICK_BUDGET
 from .sim_outputs import NS_PER_S, time_msg
 from .sim_parameters import help_text, StartupError
 from .spinning import EXECUTORS, run
+from ..core.kernel_loader import wait_for_kernel
 from ..core.pacing import Pacer
 from ..core.settings import SIM_NODE_NAME
 
@@ -179,6 +180,7 @@ class Fleet:
     # --- the stepping thread --------------------------------------------------------------
     def start(self) -> None:
         """Anchor the fleet's time at now and start the stepping thread."""
+        wait_for_kernel()   # a first run's load (a compile after an install) is not a slip
         self.pacer.anchor(self.step, time.monotonic())
         self._thread = threading.Thread(target=self._run, name='fleet_stepping', daemon=True)
         self._thread.start()

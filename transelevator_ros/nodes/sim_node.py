@@ -56,7 +56,7 @@ from .sim_parameters import (Built, current_values, declare_all, help_text,
                              integers_as_doubles, LIFT_BRAKE, StartupError, validate)
 from .sim_visuals import SimVisuals
 from .spinning import EXECUTORS, run
-from ..core.kernel_loader import on_kernel_note
+from ..core.kernel_loader import on_kernel_note, wait_for_kernel
 from ..core.pacing import CommandWait, Pacer, PublishGrid
 from ..core.params import AXES, flat_parameter_names, ParameterError, TranselevatorParams
 from ..core.sensor import PotSensor
@@ -118,8 +118,7 @@ class TranselevatorSimulator(Node):
                                float(values['command_timeout']), built.limits)
         self.core.set_lookahead(float(values['max_lookahead']))
         self.core_wait = CommandWait(float(values['stall_warning']))
-        self.twins_reported = ''
-        self.ack_wait_logged = None
+        self.twins_reported, self.ack_wait_logged = '', None
         self.core.set_lift_brake(bool(self.get_parameter(LIFT_BRAKE).value))
         self.sensor = PotSensor(built.model, float(values['sensor_noise_std']),
                                 int(values['adc_bits']), int(values['seed']))
@@ -280,6 +279,7 @@ class TranselevatorSimulator(Node):
         """Anchor the pacing at (now, current step) and (re)create the tick timer."""
         if self._tick_timer is not None:
             self.destroy_timer(self._tick_timer)
+        wait_for_kernel()   # a first run's load (a compile after an install) is not a slip
         self.pacer.anchor(self.core.step, time.monotonic())
         if self._lockstep:
             period, callback = FAST_TICK_PERIOD, self._lockstep_tick
