@@ -141,3 +141,16 @@ def test_with_bag_and_figure_written_the_same_recording_is_ok(tmp_path):
     assert report['messages'][NAMESPACE + '/pot_voltages']['in_recording'] == TICKS
     assert report['final_values_y']['Y3']['recorded'] == pytest.approx(1.5)
     assert report['rmse_u'] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_an_applied_record_heard_by_both_readers_is_taken_once_and_memory_is_bounded():
+    from transelevator_ros.nodes.validator_topics import once_each, SEEN_APPLIED
+    taken = []
+    on_message = once_each(taken.append)
+    for raw in (b'a', b'b', b'a', b'b', b'c'):
+        on_message(raw)
+    assert taken == [b'a', b'b', b'c']
+    for k in range(2 * SEEN_APPLIED):
+        on_message(k.to_bytes(4, 'little'))
+    on_message(b'a')   # forgotten long ago: a new record
+    assert taken[-1] == b'a' and len(taken) == 3 + 2 * SEEN_APPLIED + 1

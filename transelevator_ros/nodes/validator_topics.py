@@ -21,6 +21,7 @@ to the phases (:meth:`~transelevator_ros.nodes.validator_drive.PhasesMixin.on_st
 ``on_unstamped``).  Mixed into :class:`transelevator_ros.nodes.validator_node.ValidatorNode`.
 """
 
+from collections import OrderedDict
 import time
 
 from geometry_msgs.msg import Vector3Stamped
@@ -36,6 +37,25 @@ from ..core.recording import Recording
 
 VECTOR3 = 'geometry_msgs/msg/Vector3Stamped'
 FLOAT64 = 'std_msgs/msg/Float64'
+
+
+SEEN_APPLIED = 4096
+"""Applied records remembered to take a message heard by both readers once."""
+
+
+def once_each(callback):
+    """Return ``callback`` for raw messages that drops a message already taken (bounded)."""
+    seen: 'OrderedDict[bytes, None]' = OrderedDict()
+
+    def on_message(raw):
+        key = bytes(raw)
+        if key in seen:
+            return
+        seen[key] = None
+        if len(seen) > SEEN_APPLIED:
+            seen.popitem(last=False)
+        callback(raw)
+    return on_message
 
 
 class TopicsMixin:
@@ -59,7 +79,13 @@ class TopicsMixin:
         self.output_subscriptions = {
             self.topics['pots']: subscribe(Vector3Stamped, 'pots', self._on_vector('pots')),
             self.topics['joints']: subscribe(JointState, 'joints', self._on_joints)}
-        subscribe(Vector3Stamped, 'applied', self._on_vector('applied'), late_applied_qos())
+        # two readers of the applied record, each message taken once: a transient-local one
+        # gets the records a simulator latched before this node joined (an idle crane's
+        # input), a volatile one matches any writer (a transient-local reader never matches
+        # a volatile writer: a driver of the user's, a recording played back)
+        applied = once_each(self._on_vector('applied'))
+        subscribe(Vector3Stamped, 'applied', applied, late_applied_qos())
+        subscribe(Vector3Stamped, 'applied', applied)
         for k, topic in enumerate(self.topics['commands']):
             subscribe(Float64, topic, self._on_float(self.rec.counters['commands'][k],
                                                      'command', k))
