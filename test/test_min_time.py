@@ -208,8 +208,8 @@ def test_analyze_reports_the_moves_as_text_and_json(tmp_path, capsys):
     assert [s['voltage'] for s in entries[1]['segments']] == [-12.0, 12.0, -12.0]
     assert f'T = {expected.time:.6g} s' in text
     # without --voltage-limit each axis uses the file's voltage_limit (24 V)
-    assert analyze.main(['--windows', '--json', str(out), '--quiet', '--move', 'y', '0',
-                         '0.2']) == 0
+    assert analyze.main(['--windows', '--json', str(out), '--overwrite', '--quiet', '--move',
+                         'y', '0', '0.2']) == 0   # the same file again: asked for
     entry = json.loads(out.read_text())['minimum_time'][0]
     assert entry['voltage_limit'] == 24.0
     assert entry['time'] == minimum_time(TABLE1, 'y', 0.0, 0.2, 24.0).time

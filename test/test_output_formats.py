@@ -224,7 +224,8 @@ def test_a_full_disk_while_writing_csv_exits_2_with_one_line_and_leaves_no_file(
         raise OSError('No space left on device (os error 28)')
     monkeypatch.setattr(polars.DataFrame, 'write_csv', full)
     with pytest.raises(SystemExit) as exited:
-        simulate.main(['--duration', '0.01', '--output', str(tmp_path / 'run.csv')])
+        simulate.main(['--duration', '0.01', '--output', str(tmp_path / 'run.csv'),
+                       '--overwrite'])   # replacing is asked for: the failed write keeps it
     lines = capsys.readouterr().err.strip().splitlines()
     assert exited.value.code == 2 and len(lines) == 1, lines
     assert 'No space left on device' in lines[0], lines

@@ -75,8 +75,10 @@ def test_after_sigkill_rosbags_refuses_the_bag_and_recover_bag_rebuilds_it(tmp_p
         output.wait_for('first message received')
         with ros_context() as context:
             watcher = Watcher(context)
-            try:  # some complete 32 KiB chunks on disk before the kill
-                assert watcher.wait(lambda w: mcap_bytes(out / 'bag') > 4 * 32 * 1024)
+            try:  # some complete 32 KiB chunks on disk before the kill, and the watcher (a
+                # late joiner: it counts from its match on) has seen more than the bound below
+                assert watcher.wait(lambda w: mcap_bytes(out / 'bag') > 4 * 32 * 1024 and
+                                    len(w.stamps) > 250)
                 validator.send_signal(signal.SIGKILL)
                 published = len(watcher.stamps)
             finally:

@@ -161,12 +161,18 @@ def test_a_paced_wait_fails_when_simulated_time_runs_out(transelevator_sim):
         sim.step()
 
 
-def test_domain_ids_are_exclusive_across_processes_and_fresh_within_one():
+def test_domain_ids_are_exclusive_across_processes_and_fresh_within_one(monkeypatch):
+    from transelevator_ros.testing import domains
+    # as in a process that has handed out none yet: a long suite hands out all 101 in turn,
+    # after which the rule (IDs not handed out yet first) has nothing fresh left to prefer
+    monkeypatch.setattr(domains, '_handed_out', set())
     mine = allocate_domain_id()
     other = allocate_domain_id()
     assert other != mine
     release_domain_id(other)
-    assert allocate_domain_id() not in (mine, other), 'an ID not handed out yet comes first'
+    third = allocate_domain_id()
+    assert third not in (mine, other), 'an ID not handed out yet comes first'
+    release_domain_id(third)
     script = textwrap.dedent(f"""
         import fcntl
         from transelevator_ros.testing.domains import allocate_domain_id
