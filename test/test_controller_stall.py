@@ -124,10 +124,12 @@ def test_a_controller_stopped_mid_move_comes_back_to_an_aborted_goal_and_no_stop
             assert spin_until(executor, lambda: float(probe.status.get(
                 'longest sample gap [ms]', '0')) >= 300.0, DEADLINE), probe.status
             aborted = float(status['abort time [s]'])
-            assert spin_until(executor, lambda: probe.now() >= aborted + 1.5, DEADLINE)
+            assert spin_until(executor, lambda: probe.now() >= aborted + 2.5, DEADLINE)
             states = probe.states(start)
             assert not struck(states), 'an axis struck a stop it was not sent to'
-            assert np.all(np.abs(probe.states(aborted + 1.0)[:, 1::3]) < 1e-3), \
+            # an axis cut to 0 V coasts to rest on its own damping (the fork's speed falls
+            # tenfold in about 0.5 s): from a fast move under load it needs up to 2 s
+            assert np.all(np.abs(probe.states(aborted + 2.0)[:, 1::3]) < 1e-3), \
                 'the crane is not at rest after the abort'
             assert spin_until(executor, lambda: probe.status.get('axis modes', '').count(
                 'stopped') >= 1, DEADLINE), probe.status
