@@ -27,6 +27,7 @@ from rclpy.utilities import remove_ros_args
 from . import end_quiet_start
 from .parameter_check import applying_files, refuse_unknown
 from .sim_parameters import StartupError
+from ..core.parameter_names import ros_parameter_arguments
 
 EXECUTORS = ('single', 'events')
 """Executors a node's ``main`` can spin: ``single`` (SingleThreadedExecutor, the default) or
@@ -72,17 +73,7 @@ def non_ros_arguments(args: Optional[Sequence[str]], argv: Sequence[str]) -> Lis
 
 def params_files(args: Sequence[str]) -> List[str]:
     """Return the ``--params-file`` paths among ROS arguments (to say what machine runs)."""
-    files = []
-    inside = False
-    args = list(args)
-    for i, arg in enumerate(args):
-        if arg == '--ros-args':
-            inside = True
-        elif arg == '--':
-            inside = False
-        elif inside and arg == '--params-file' and i + 1 < len(args):
-            files.append(args[i + 1])
-    return files
+    return ros_parameter_arguments(args)[0]
 
 
 def run(program: str, logger_name: str, usage: Callable[[], str], args, build: Callable,
